@@ -1,0 +1,106 @@
+"""The per-robot observation vector and its named layout.
+
+Default ("raw") layout, physical units, float32 — every entry is a local measurement of robot i
+(Sec. 2.2, Fig. 1/5); unavailable entries are 0 with their flag 0:
+
+====  ==================  =====  ==============  ==================================================
+idx   name                unit   range           meaning
+====  ==================  =====  ==============  ==================================================
+0     in_range            –      {0, 1}          robot in D0 \\ Z0 (r0 ≤ d_i0 ≤ 2R)
+1     target_sensed       –      {0, 1}          target within the sensing radius
+2     d_target            m      [0, ∞)          d_i0 (0 if not sensed)
+3     alpha_target        rad    [−π, π)         α_i0, bearing of the target (0 if not sensed)
+4     has_neighbour       –      {0, 1}          N_i ≠ ∅ (robot in range and another one too)
+5     psi_minus           rad    [0, 2π)         ψ⁻_i, gap to the next-neighbour (behind)
+6     psi_plus            rad    [0, 2π)         ψ⁺_i, gap from the pre-neighbour (ahead)
+7     relay_flag          –      {0, 1}          a sensed robot on a path to the target exists
+8     relay_distance      m      [0, sensing r]  distance to that robot
+9     relay_bearing       rad    [−π, π)         its bearing in robot i's frame
+====  ==================  =====  ==============  ==================================================
+
+``obs_mode="sincos"`` appends sin/cos of the two bearings (indices 10–13) without changing the
+meaning of indices 0–9. Use ``layout(obs_mode)[name]`` rather than bare numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .sensing import Measurements
+
+RAW_FIELDS: tuple[str, ...] = (
+    "in_range", "target_sensed", "d_target", "alpha_target", "has_neighbour",
+    "psi_minus", "psi_plus", "relay_flag", "relay_distance", "relay_bearing",
+)
+SINCOS_FIELDS: tuple[str, ...] = (
+    "sin_alpha_target", "cos_alpha_target", "sin_relay_bearing", "cos_relay_bearing",
+)
+#: The default layout's field names, in index order.
+OBS_FIELDS = RAW_FIELDS
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Names, indices and bounds of an observation layout."""
+
+    fields: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.fields)
+
+    def __getitem__(self, name: str) -> int:
+        try:
+            return self.fields.index(name)
+        except ValueError:
+            raise KeyError(f"no observation field {name!r}; fields are {self.fields}") from None
+
+    def describe(self) -> list[tuple[int, str, float, float]]:
+        return [(i, f, lo, hi) for i, (f, lo, hi) in enumerate(zip(self.fields, self.low, self.high))]
+
+
+@lru_cache(maxsize=None)
+def layout(obs_mode: str = "raw", sensing_radius: float = np.inf) -> ObsLayout:
+    """The layout for an observation mode (bounds depend on the sensing radius)."""
+    pi, inf = float(np.pi), float(np.inf)
+    low = [0, 0, 0, -pi, 0, 0, 0, 0, 0, -pi]
+    high = [1, 1, inf, pi, 1, 2 * pi, 2 * pi, 1, float(sensing_radius), pi]
+    fields = RAW_FIELDS
+    if obs_mode == "sincos":
+        fields = RAW_FIELDS + SINCOS_FIELDS
+        low += [-1, -1, -1, -1]
+        high += [1, 1, 1, 1]
+    elif obs_mode != "raw":
+        raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw' or 'sincos'")
+    return ObsLayout(fields, tuple(float(v) for v in low), tuple(float(v) for v in high))
+
+
+def build_observation(m: Measurements, obs_mode: str = "raw") -> np.ndarray:
+    """Observation array (B, n, obs_dim), float32, from the measurements."""
+    B, n = m.d.shape
+    dim = len(RAW_FIELDS) + (len(SINCOS_FIELDS) if obs_mode == "sincos" else 0)
+    obs = np.zeros((B, n, dim), dtype=np.float32)
+    sensed = m.target_sensed
+    obs[..., 0] = m.in_range
+    obs[..., 1] = sensed
+    obs[..., 2] = np.where(sensed, m.d, 0.0)
+    obs[..., 3] = np.where(sensed, m.alpha, 0.0)
+    obs[..., 4] = m.sep.has_neighbour
+    obs[..., 5] = m.sep.psi_minus
+    obs[..., 6] = m.sep.psi_plus
+    obs[..., 7] = m.relay.flag
+    obs[..., 8] = m.relay.dist
+    obs[..., 9] = m.relay.bearing
+    if obs_mode == "sincos":
+        obs[..., 10] = np.where(sensed, np.sin(m.alpha), 0.0)
+        obs[..., 11] = np.where(sensed, np.cos(m.alpha), 0.0)
+        obs[..., 12] = np.where(m.relay.flag, np.sin(m.relay.bearing), 0.0)
+        obs[..., 13] = np.where(m.relay.flag, np.cos(m.relay.bearing), 0.0)
+    # float32 rounding can lift a value just below 2π (or π) onto the bound; keep it inside.
+    np.minimum(obs[..., 5:7], np.float32(2 * np.pi), out=obs[..., 5:7])
+    return obs

@@ -1,0 +1,209 @@
+"""Geometry and local measurements (SPEC §2; the paper's Sections 2.2 and 3.1).
+
+Each quantity is computed here, once, by one function, and reused by the environment, the
+policies, the metrics and the plots:
+
+* ``target_geometry``  — φ_i, d_i0, α_i0
+* ``orbit_errors``     — y_e = d_i0 − R, θ_e = wrap(−α_i0 − π/2)
+* ``range_flags``      — in D0 (d ≤ 2R) and in range (r0 ≤ d ≤ 2R)
+* ``separation_angles``— ψ⁻_i, ψ⁺_i, next- and pre-neighbour, among the *other* robots in range
+* ``relay``            — for robots that do not sense the target (finite sensing radius)
+* ``sense``            — all of the above as one ``Measurements`` record
+
+All arrays have a leading batch axis (B, n, …).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import TWO_PI, wrap_angle
+
+
+def angle_mod_2pi(a: np.ndarray) -> np.ndarray:
+    """a mod 2π in [0, 2π); a floating-point result of exactly 2π maps to 0 (SPEC §2)."""
+    r = np.mod(a, TWO_PI)
+    return np.where(r >= TWO_PI, 0.0, r)
+
+
+def target_geometry(state: np.ndarray, target: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polar angle φ_i about the target, distance d_i0 and bearing α_i0 of the target.
+
+    α_i0 = wrap(atan2(z0 − p_i) − θ_i), counter-clockwise from the heading, in [−π, π).
+    At d_i0 = 0 the bearing is undefined; it is defined as 0 (and φ as 0) so nothing is NaN.
+    """
+    dx = state[..., 0] - target[0]
+    dy = state[..., 1] - target[1]
+    d = np.hypot(dx, dy)
+    phi = np.arctan2(dy, dx)
+    alpha = wrap_angle(np.arctan2(-dy, -dx) - state[..., 2])
+    alpha = np.where(d > 0.0, alpha, 0.0)
+    return phi, d, alpha
+
+
+def orbit_errors(d: np.ndarray, alpha: np.ndarray, R: float) -> tuple[np.ndarray, np.ndarray]:
+    """Reduced coordinates of Sec. 3.1: y_e = d_i0 − R, θ_e = wrap(−α_i0 − π/2) ∈ [−π, π).
+
+    This equals the paper's piecewise formula and θ_i − (φ_i − π/2): θ_e = 0 is heading along
+    the clockwise tangent, θ_e = +π/2 heading radially outward.
+    """
+    return d - R, wrap_angle(-alpha - 0.5 * np.pi)
+
+
+def range_flags(d: np.ndarray, R: float, r0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R). D0 is closed; Z0 (d < r0) is open."""
+    in_d0 = d <= 2.0 * R
+    return in_d0, in_d0 & (d >= r0)
+
+
+@dataclass(frozen=True)
+class Separation:
+    """ψ± and the neighbour relation (each (B, n)); unavailable entries are 0 / −1."""
+
+    psi_minus: np.ndarray
+    psi_plus: np.ndarray
+    has_neighbour: np.ndarray
+    next_idx: np.ndarray
+    prev_idx: np.ndarray
+
+
+def separation_angles(phi: np.ndarray, in_range: np.ndarray) -> Separation:
+    """ψ⁻_i = min_j ψ_ij and ψ⁺_i = (2π − max_j ψ_ij) mod 2π over the other robots j in range.
+
+    ψ_ij = (φ_j − φ_i) mod 2π. Computed for robots in range only (elsewhere 0, flag False,
+    index −1). O(n log n) by sorting the angles, exact under ties: a robot sharing its ray with
+    another has ψ⁻ = 0 (that robot is its next-neighbour); its ψ⁺ is the gap back to the nearest
+    distinct ray clockwise, or 0 when every robot in range is on its ray.
+    """
+    B, n = phi.shape
+    ang = angle_mod_2pi(phi)  # rays as numbers in [0, 2π): −π and π are the same ray
+    key = np.where(in_range, ang, np.inf)
+    order = np.argsort(key, axis=1, kind="stable")
+    s = np.take_along_axis(key, order, axis=1)
+    m = in_range.sum(axis=1, keepdims=True)  # robots in range per environment
+    pos = np.broadcast_to(np.arange(n), (B, n))
+    valid = pos < m
+
+    new_run = np.ones((B, n), dtype=bool)
+    new_run[:, 1:] = s[:, 1:] != s[:, :-1]
+    is_last = np.ones((B, n), dtype=bool)
+    is_last[:, :-1] = new_run[:, 1:]
+    run_start = np.maximum.accumulate(np.where(new_run, pos, 0), axis=1)
+    run_end = np.minimum.accumulate(np.where(is_last, pos, n)[:, ::-1], axis=1)[:, ::-1]
+    tied = run_end > run_start
+    n_runs = (new_run & valid).sum(axis=1, keepdims=True)
+
+    mm = np.maximum(m, 1)
+    next_pos = np.where(run_end + 1 < m, run_end + 1, 0)
+    prev_pos = np.where(run_start >= 1, run_start - 1, mm - 1)
+    s_fin = np.where(valid, s, 0.0)
+    gap_next = angle_mod_2pi(np.take_along_axis(s_fin, next_pos, axis=1) - s_fin)
+    gap_prev = angle_mod_2pi(s_fin - np.take_along_axis(s_fin, prev_pos, axis=1))
+
+    has = valid & (m >= 2)
+    psi_minus = np.where(has & ~tied, gap_next, 0.0)
+    psi_plus = np.where(has & (n_runs >= 2), gap_prev, 0.0)
+    # A tie partner (another robot of the same run) is the next-neighbour; with one ray only,
+    # it is the pre-neighbour too.
+    partner = np.where(pos == run_start, run_start + 1, run_start)
+    nxt = np.where(tied, partner, next_pos)
+    prv = np.where(n_runs >= 2, prev_pos, partner)
+    nxt_idx = np.where(has, np.take_along_axis(order, np.minimum(nxt, n - 1), axis=1), -1)
+    prv_idx = np.where(has, np.take_along_axis(order, np.minimum(prv, n - 1), axis=1), -1)
+
+    def unsort(v: np.ndarray) -> np.ndarray:
+        out = np.empty_like(v)
+        np.put_along_axis(out, order, v, axis=1)
+        return out
+
+    return Separation(unsort(psi_minus), unsort(psi_plus), unsort(has), unsort(nxt_idx), unsort(prv_idx))
+
+
+@dataclass(frozen=True)
+class Relay:
+    """What a robot that does not sense the target follows (each (B, n)).
+
+    flag: a sensed robot on a path to the target exists; idx: that robot (−1 if none);
+    dist, bearing: its distance and bearing in the follower's frame (0 when flag is False).
+    """
+
+    flag: np.ndarray
+    idx: np.ndarray
+    dist: np.ndarray
+    bearing: np.ndarray
+
+
+def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -> Relay:
+    """Relay measurement for robots that do not sense the target (SPEC §4, the paper's Sec. 4).
+
+    Robots sense each other within ``sensing_radius``. Hops h_j: 0 for robots that sense the
+    target, else 1 + min over sensed robots (breadth-first, one array pass per hop level).
+    A robot that does not sense the target follows the sensed robot with the fewest hops; ties go
+    to the nearest.
+    """
+    B, n, _ = state.shape
+    zeros = np.zeros((B, n))
+    if np.all(target_sensed):
+        return Relay(np.zeros((B, n), dtype=bool), np.full((B, n), -1), zeros, zeros.copy())
+    p = state[..., :2]
+    diff = p[:, None, :, :] - p[:, :, None, :]  # (B, i, j, 2): p_j − p_i
+    dist = np.hypot(diff[..., 0], diff[..., 1])
+    adj = dist <= sensing_radius
+    adj[:, np.arange(n), np.arange(n)] = False
+    hops = np.where(target_sensed, 0.0, np.inf)
+    for _ in range(n):  # hop levels (graph diameter), not robots
+        reach = np.min(np.where(adj, hops[:, None, :], np.inf), axis=2) + 1.0
+        new = np.minimum(hops, reach)
+        if np.array_equal(new, hops):
+            break
+        hops = new
+    cost = np.where(adj, hops[:, None, :], np.inf)
+    best = cost.min(axis=2, keepdims=True)
+    near = np.where((cost == best) & np.isfinite(best), dist, np.inf)
+    j = np.argmin(near, axis=2)
+    flag = ~target_sensed & np.isfinite(best[..., 0])
+    dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
+    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
+    bearing = wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+    return Relay(flag, np.where(flag, j, -1), np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Everything a robot can measure, plus the truth the env and metrics use. Each (B, n)."""
+
+    phi: np.ndarray
+    d: np.ndarray
+    alpha: np.ndarray
+    y_e: np.ndarray
+    theta_e: np.ndarray
+    in_d0: np.ndarray
+    in_range: np.ndarray
+    target_sensed: np.ndarray
+    sep: Separation
+    relay: Relay
+
+    @property
+    def psi_minus(self) -> np.ndarray:
+        return self.sep.psi_minus
+
+    @property
+    def psi_plus(self) -> np.ndarray:
+        return self.sep.psi_plus
+
+    @property
+    def has_neighbour(self) -> np.ndarray:
+        return self.sep.has_neighbour
+
+
+def sense(state: np.ndarray, R: float, r0: float, target: tuple[float, float],
+          sensing_radius: float = np.inf) -> Measurements:
+    """All measurements of SPEC §2 for states (B, n, 3)."""
+    phi, d, alpha = target_geometry(state, target)
+    y_e, theta_e = orbit_errors(d, alpha, R)
+    in_d0, in_rng = range_flags(d, R, r0)
+    sensed = d <= sensing_radius
+    return Measurements(phi, d, alpha, y_e, theta_e, in_d0, in_rng, sensed,
+                        separation_angles(phi, in_rng), relay(state, sensed, sensing_radius))

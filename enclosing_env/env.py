@@ -1,0 +1,274 @@
+"""PettingZoo adapter: ``EnclosingParallelEnv`` over ``BatchSim`` with B = 1."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from .core.config import EnclosingConfig
+from .core.reward import REWARD_COMPONENTS
+from .core.sim import BatchSim, StepResult
+
+RESET_OPTIONS = ("initial_state",)
+
+
+class EnclosingParallelEnv(ParallelEnv):
+    """Cooperative target enclosing (Lan, Yan & Lin 2010): n unicycles must circle a target
+    clockwise on the circle of radius R, evenly spaced, each from local measurements only.
+
+    ## Dynamics
+    Unicycles, eq. (1): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, |v| ≤ v̄, |ω| ≤ ω̄ (v may be negative).
+    Inputs are held over the control period ``dt`` and integrated exactly (a circular arc).
+
+    ## Observation space (per robot, float32, ``Box`` of shape (10,) — layout ``OBS_FIELDS``)
+    | idx | name           | unit | range        | meaning (paper)                                  |
+    |-----|----------------|------|--------------|--------------------------------------------------|
+    | 0   | in_range       | –    | {0, 1}       | robot in D0 \\ Z0, r0 ≤ d_i0 ≤ 2R (Sec. 3.1)      |
+    | 1   | target_sensed  | –    | {0, 1}       | target within the sensing radius (Sec. 2.2)      |
+    | 2   | d_target       | m    | [0, ∞)       | d_i0, distance to the target (Fig. 1)            |
+    | 3   | alpha_target   | rad  | [−π, π)      | α_i0, bearing of the target from the heading     |
+    | 4   | has_neighbour  | –    | {0, 1}       | N_i ≠ ∅: another robot in range (Sec. 3.1)       |
+    | 5   | psi_minus      | rad  | [0, 2π)      | ψ⁻_i, gap to the next-neighbour (behind)         |
+    | 6   | psi_plus       | rad  | [0, 2π)      | ψ⁺_i, gap from the pre-neighbour (ahead)         |
+    | 7   | relay_flag     | –    | {0, 1}       | a sensed robot on a path to the target (Sec. 4)  |
+    | 8   | relay_distance | m    | [0, r_s]     | its distance d_ij                                |
+    | 9   | relay_bearing  | rad  | [−π, π)      | its bearing α_ij                                 |
+    Unavailable entries are 0 with their flag 0. y_e = d_i0 − R and θ_e = wrap(−α_i0 − π/2) follow
+    (Sec. 3.1). ``obs_mode="sincos"`` appends sin/cos of the two bearings (indices 10–13).
+
+    ## Action space (per robot, ``Box`` of shape (2,))
+    | idx | name  | unit  | physical mode | normalized mode (scaled by v̄, ω̄) |
+    |-----|-------|-------|---------------|-----------------------------------|
+    | 0   | v     | m/s   | [−v̄, v̄]       | [−1, 1]                           |
+    | 1   | omega | rad/s | [−ω̄, ω̄]       | [−1, 1]                           |
+    A finite action outside the box is clipped (physical saturation) and counted in
+    ``infos[agent]["action_clipped"]`` / ``["clip_count"]``. NaN/inf, a wrong shape, a non-real
+    dtype, or a missing/unknown robot raises ``ValueError`` naming the robot; nothing is stepped.
+
+    ## Reward (per robot; each component in [−1, 1], see ``core.reward``)
+        r_i = w_o·(−min(|y_e|/R, 1)) + w_h·(−|θ_e|/π) + w_s·(−min(|ψ⁻_i − 2π/n|/π, 1))
+              + w_p·clip((d⁻_i0 − d_i0)/(v̄·dt), −1, 1)·[robot was outside D0]
+    The spacing term is −1 for robots out of range (0 when n = 1); ψ⁻ = 2π for a robot alone
+    in range. Components are reported in ``infos[agent]["reward_components"]``.
+
+    ## Starting state
+    ``init``: "in_range" (uniform by area in r0 ≤ d ≤ 2R, headings uniform; default), "square"
+    (uniform in an L×L square about the target, outside Z0), "paper" (Section 5's five states),
+    "given" (``initial_state``), or ``reset(options={"initial_state": (n, 3) array})``.
+
+    ## Episode end
+    Only truncation, at ``max_time`` seconds (default 60) or ``max_cycles`` steps: then every robot
+    is truncated and ``agents`` becomes []. No robot ever terminates or leaves mid-episode.
+
+    ## Infos
+    ``infos[agent]``: y_e, theta_e, psi_minus, psi_plus, in_range, has_neighbour,
+    reward_components, action_clipped, clip_count, and ``"team"`` — the same dict for every
+    robot — with SPEC §7's episode quantities: time, spacing_error (e_ψ), y_error (max|y_e|),
+    theta_error (max|θ_e|), all_in_range, formation_holds (tol), formation_holds_fine (tol_fine),
+    min_distance (minimum pairwise distance; ``None`` when n = 1).
+
+    ## Arguments
+    ``parallel_env(render_mode=None, *, preset=None, config=None, **fields)`` where fields are
+    ``EnclosingConfig``'s: n_agents=5, R=3.0, v_max=12, omega_max=50, r0=0.25, dt=0.05,
+    max_time=60.0, max_cycles=None, init="in_range", square_size=30, sensing_radius=inf,
+    target=(0, 0), action_mode="physical", obs_mode="raw", reward_weights, tol=0.05,
+    tol_fine=0.01, initial_state=None. ``preset="paper"`` is Section 5 exactly (dt = 0.01).
+    """
+
+    metadata = {
+        "name": "target_enclosing_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 20,
+    }
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        self.config = EnclosingConfig.from_kwargs(**kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is invalid: must be None or one of "
+                             f"{self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        c = self.config
+        self.possible_agents = [f"robot_{i}" for i in range(c.n_agents)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._sim = BatchSim(c, batch_size=1)
+        lay = self._sim.layout
+        obs_space = spaces.Box(np.array(lay.low, np.float32), np.array(lay.high, np.float32), dtype=np.float32)
+        if c.action_mode == "normalized":
+            act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            act_space = spaces.Box(np.array([-c.v_max, -c.omega_max], np.float32),
+                                   np.array([c.v_max, c.omega_max], np.float32), dtype=np.float32)
+        # One object per robot, returned on every call (PettingZoo expects identity).
+        self.observation_spaces = {a: obs_space for a in self.possible_agents}
+        self.action_spaces = {a: act_space for a in self.possible_agents}
+        self.state_space = spaces.Box(
+            np.tile(np.array([-np.inf, -np.inf, -np.pi]), (c.n_agents, 1)),
+            np.tile(np.array([np.inf, np.inf, np.pi]), (c.n_agents, 1)), dtype=np.float64)
+        self._viewer: Any = None
+        self._last: StepResult | None = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    @property
+    def sim(self) -> BatchSim:
+        """The underlying BatchSim (B = 1)."""
+        return self._sim
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        initial = None
+        if options is not None:
+            if not isinstance(options, Mapping):
+                raise ValueError(f"options={options!r} is invalid: must be a dict")
+            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            if unknown:  # PettingZoo's API test passes foreign options: say so, don't refuse
+                warnings.warn(f"ignoring unknown reset option(s) {unknown}: known are {list(RESET_OPTIONS)}",
+                              UserWarning, stacklevel=2)
+            initial = options.get("initial_state")
+            if initial is not None and np.asarray(initial).ndim != 2:
+                raise ValueError(f"initial_state has shape {np.asarray(initial).shape}, "
+                                 f"expected {(self.config.n_agents, 3)}")
+        obs = self._sim.reset(seed=seed, initial_state=initial)[0]
+        self.agents = self.possible_agents[:]
+        self._last = None
+        infos = self._infos(None)
+        if self.render_mode == "human":
+            self.render()
+        return {a: obs[i] for i, a in enumerate(self.possible_agents)}, infos
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            if actions:
+                raise ValueError("the episode is over (all robots truncated): call reset() "
+                                 f"before stepping; got actions for {sorted(actions)}")
+            return {}, {}, {}, {}, {}
+        res = self._sim.step(self._parse_actions(actions))
+        self._last = res
+        agents = self.possible_agents
+        obs = res.obs[0]
+        rew = res.reward[0].tolist()
+        done = bool(res.truncated[0])
+        observations = {a: obs[i] for i, a in enumerate(agents)}
+        rewards = dict(zip(agents, rew))
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, done)
+        infos = self._infos(res)
+        if done:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict {{agent: (v, omega)}}, got {type(actions).__name__}")
+        if len(actions) != len(self.possible_agents) or any(a not in self._index for a in actions):
+            missing = [a for a in self.possible_agents if a not in actions]
+            unknown = [a for a in actions if a not in self._index]
+            raise ValueError(f"actions must name every robot exactly once: missing {missing}, unknown {unknown}")
+        out = np.empty((1, len(self.possible_agents), 2))
+        for i, agent in enumerate(self.possible_agents):
+            a = actions[agent]
+            if not (isinstance(a, np.ndarray) and a.dtype.kind in "fiu"):
+                try:
+                    a = np.asarray(a)
+                except Exception:  # noqa: BLE001 - anything unreadable is a bad action
+                    raise ValueError(f"action for {agent} is not an array of two numbers: {a!r}") from None
+                if a.dtype.kind not in "fiu":
+                    raise ValueError(f"action for {agent} has dtype {a.dtype} ({a!r}); expected two real numbers (v, omega)")
+            if a.shape != (2,):
+                raise ValueError(f"action for {agent} has shape {a.shape}; expected (2,) = (v, omega)")
+            if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+                raise ValueError(f"action for {agent} is not finite: {a!r}")
+            out[0, i] = a
+        return out
+
+    def _infos(self, res: StepResult | None) -> dict[str, dict[str, Any]]:
+        sim = self._sim
+        m, t = sim.measurements, sim.team
+        team = {
+            "time": sim.time,
+            "spacing_error": float(t.spacing_error[0]),
+            "y_error": float(t.y_error[0]),
+            "theta_error": float(t.theta_error[0]),
+            "all_in_range": bool(t.all_in_range[0]),
+            "formation_holds": bool(t.holds[0]),
+            "formation_holds_fine": bool(t.holds_fine[0]),
+            "min_distance": float(t.min_distance[0]) if self.config.n_agents > 1 else None,
+        }
+        ye, te = m.y_e[0].tolist(), m.theta_e[0].tolist()
+        pm, pp = m.sep.psi_minus[0].tolist(), m.sep.psi_plus[0].tolist()
+        inr, hn = m.in_range[0].tolist(), m.sep.has_neighbour[0].tolist()
+        cc = sim.clip_count[0].tolist()
+        if res is None:
+            clipped = [False] * len(ye)
+            comps = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in ye]
+        else:
+            clipped = res.clipped[0].tolist()
+            cols = {k: v[0].tolist() for k, v in res.components.items()}
+            comps = [{k: cols[k][i] for k in cols} for i in range(len(ye))]
+        infos = {}
+        for i, a in enumerate(self.possible_agents):
+            infos[a] = {
+                "y_e": ye[i], "theta_e": te[i], "psi_minus": pm[i], "psi_plus": pp[i],
+                "in_range": inr[i], "has_neighbour": hn[i],
+                "reward_components": comps[i],
+                "action_clipped": clipped[i], "clip_count": cc[i], "team": team,
+            }
+        return infos
+
+    def state(self) -> np.ndarray:
+        """Global state: (n, 3) float64 array of (x, y, θ) in ``possible_agents`` order."""
+        return self._sim.state[0].copy()
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, *_: Any) -> np.ndarray | None:
+        """Draw the current state (RLlib passes a positional argument, ignored)."""
+        if self.render_mode is None:
+            warnings.warn("render() called with render_mode=None: pass render_mode='rgb_array' "
+                          "or 'human' to parallel_env()", UserWarning, stacklevel=2)
+            return None
+        if self._viewer is None:
+            from .render.viewer import Viewer  # lazy: render_mode=None never imports matplotlib
+
+            self._viewer = Viewer(self.config, mode=self.render_mode)
+        return self._viewer.draw(self._sim.state[0], self._sim.measurements, self._sim.time)
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        st = self.__dict__.copy()
+        st["_viewer"] = None  # figures do not pickle; a copy opens its own on demand
+        return st
+
+
+def raw_env(render_mode: str | None = None, **kwargs: Any) -> EnclosingParallelEnv:
+    """The ParallelEnv itself, without wrappers."""
+    return EnclosingParallelEnv(render_mode=render_mode, **kwargs)
+
+
+def parallel_env(render_mode: str | None = None, **kwargs: Any) -> EnclosingParallelEnv:
+    """The PettingZoo ParallelEnv (keyword arguments: ``EnclosingConfig`` fields, ``preset``, ``config``)."""
+    return EnclosingParallelEnv(render_mode=render_mode, **kwargs)
+
+
+def env(render_mode: str | None = None, **kwargs: Any):
+    """The AEC version, through PettingZoo's ``parallel_to_aec`` (which adds OrderEnforcingWrapper)."""
+    return parallel_to_aec(parallel_env(render_mode=render_mode, **kwargs))
