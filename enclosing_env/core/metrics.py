@@ -61,6 +61,16 @@ def min_pairwise_distance(pos: np.ndarray) -> np.ndarray:
     return best
 
 
+def close_pairs(pos: np.ndarray, distance: float) -> np.ndarray:
+    """Which pairs of robots are strictly closer than ``distance``: positions (B, n, 2) →
+    (B, n(n−1)/2) bool, pairs (i < j) in ``np.triu_indices(n, 1)`` order. O(B·n²); call it
+    only for the environments that need it (e.g. where ``min_pairwise_distance < distance``).
+    """
+    i, j = np.triu_indices(pos.shape[-2], 1)
+    diff = pos[..., i, :] - pos[..., j, :]
+    return np.hypot(diff[..., 0], diff[..., 1]) < distance
+
+
 def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
                  tol_fine: float) -> TeamMetrics:
     """All of SPEC §7's per-instant quantities."""

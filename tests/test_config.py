@@ -1,0 +1,75 @@
+import math
+
+import pytest
+
+from enclosing_env.core.config import PAPER_INITIAL_STATE, EnclosingConfig
+
+
+def test_defaults_match_issue():
+    c = EnclosingConfig()
+    assert (c.n_agents, c.R, c.v_max, c.omega_max, c.r0, c.dt, c.max_time) == (5, 3.0, 12.0, 50.0, 0.25, 0.05, 60.0)
+    assert c.n_steps == 1200 and math.isinf(c.sensing_radius) and c.target == (0.0, 0.0)
+
+
+def test_paper_preset_is_section_5():
+    c = EnclosingConfig.preset("paper")
+    assert (c.n_agents, c.R, c.v_max, c.omega_max, c.r0, c.dt) == (5, 3.0, 12.0, 50.0, 0.25, 0.01)
+    assert c.n_steps == 6000 and c.init == "paper"
+    assert c.initial_state == PAPER_INITIAL_STATE
+    assert c.initial_state[2] == (-10.0, -10.8, -0.35 * math.pi)
+
+
+@pytest.mark.parametrize("field,value", [
+    ("R", 0.0), ("R", -1.0), ("r0", 3.0), ("r0", 5.0), ("n_agents", 0), ("dt", 0.0), ("dt", -0.1),
+    ("R", math.nan), ("v_max", math.inf), ("omega_max", -1.0), ("max_time", math.nan), ("tol", 0.0),
+    ("n_agents", 2.5), ("n_agents", True), ("sensing_radius", 5.0), ("sensing_radius", math.nan),
+    ("init", "bogus"), ("action_mode", "weird"), ("obs_mode", "x"), ("max_cycles", 0),
+    ("target", (0.0, math.inf)), ("target", (1.0,)), ("square_size", 0.4),
+])
+def test_invalid_values_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        EnclosingConfig(**{field: value})
+
+
+def test_error_names_value_and_allowed_range():
+    with pytest.raises(ValueError) as e:
+        EnclosingConfig(r0=4.0)
+    assert "r0=4.0" in str(e.value) and "R=3.0" in str(e.value)
+
+
+def test_unknown_keys_and_presets():
+    with pytest.raises(ValueError, match="bogus_key"):
+        EnclosingConfig.from_kwargs(bogus_key=1)
+    with pytest.raises(ValueError, match="nope"):
+        EnclosingConfig.from_kwargs(preset="nope")
+    with pytest.raises(ValueError, match="n_agents=4"):
+        EnclosingConfig.from_kwargs(preset="paper", n_agents=4)
+    with pytest.raises(ValueError, match="reward_weights.oops"):
+        EnclosingConfig(reward_weights={"oops": 1.0})
+    with pytest.raises(ValueError, match="reward_weights.orbit"):
+        EnclosingConfig(reward_weights={"orbit": -1.0})
+
+
+def test_max_cycles_overrides_max_time_and_roundtrip():
+    c = EnclosingConfig.from_kwargs(max_cycles=7, dt=0.1)
+    assert c.n_steps == 7 and c.episode_time == pytest.approx(0.7)
+    assert EnclosingConfig.from_dict(c.to_dict()) == c
+    p = EnclosingConfig.preset("paper")
+    assert EnclosingConfig.from_dict(p.to_dict()) == p
+    assert c.replace(max_time=2.0).n_steps == 20
+
+
+def test_initial_state_validation():
+    with pytest.raises(ValueError, match="shape"):
+        EnclosingConfig(init="given", n_agents=2, initial_state=[[0, 1, 0]])
+    with pytest.raises(ValueError, match="non-finite"):
+        EnclosingConfig(init="given", n_agents=1, initial_state=[[0, math.nan, 0]])
+    with pytest.raises(ValueError, match="initial_state"):
+        EnclosingConfig(init="given", n_agents=1)
+    c = EnclosingConfig(init="given", n_agents=1, initial_state=[[4, 0, 0]])
+    assert c.initial_state == ((4.0, 0.0, 0.0),)
+
+
+def test_replace_refuses_team_size_that_breaks_the_start():
+    with pytest.raises(ValueError, match="n_agents"):
+        EnclosingConfig.preset("paper").replace(n_agents=3)

@@ -1,0 +1,163 @@
+import warnings
+
+import numpy as np
+import pettingzoo
+import pytest
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test
+
+import enclosing_env
+from enclosing_env.core.config import EnclosingConfig
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        yield
+
+
+def test_pettingzoo_parallel_api():
+    parallel_api_test(enclosing_env.parallel_env(max_time=10.0), num_cycles=300)
+
+
+def test_pettingzoo_aec_api():
+    api_test(enclosing_env.env(max_time=10.0), num_cycles=300)
+
+
+def test_pettingzoo_max_cycles():
+    max_cycles_test(enclosing_env)
+
+
+def test_registry_and_metadata():
+    e = pettingzoo.make("parallel", enclosing_env.ENV_ID, n_agents=3)
+    assert isinstance(e, enclosing_env.EnclosingParallelEnv) and e.config.n_agents == 3
+    a = pettingzoo.make("aec", enclosing_env.ENV_ID)
+    a.reset(seed=0)
+    assert a.agents[0] == "robot_0"
+    md = enclosing_env.EnclosingParallelEnv.metadata
+    assert {"name", "render_modes", "is_parallelizable", "render_fps"} <= set(md)
+    assert isinstance(md["render_modes"], list)
+    assert isinstance(enclosing_env.raw_env(), enclosing_env.EnclosingParallelEnv)
+
+
+def test_spaces_are_the_same_object():
+    e = enclosing_env.parallel_env()
+    assert e.observation_space("robot_1") is e.observation_space("robot_1")
+    assert e.action_space("robot_1") is e.action_space("robot_1")
+    assert e.possible_agents == [f"robot_{i}" for i in range(5)]
+
+
+def _rollout(seed, steps=200, **kw):
+    e = enclosing_env.parallel_env(**kw)
+    obs, _ = e.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        acts = {a: rng.uniform(-3, 3, 2) for a in e.agents}
+        obs, rew, term, trunc, info = e.step(acts)
+        out.append((np.stack(list(obs.values())), np.array(list(rew.values())), info, e.state()))
+    return out
+
+
+def test_determinism_over_200_steps():
+    a, b, c = _rollout(4), _rollout(4), _rollout(5)
+    for (oa, ra, ia, sa), (ob, rb, ib, sb) in zip(a, b):
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(sa, sb)
+        assert ia == ib
+    assert not np.array_equal(a[-1][3], c[-1][3])
+
+
+def test_episode_ends_by_truncation_only():
+    e = enclosing_env.parallel_env(max_cycles=3)
+    e.reset(seed=0)
+    for k in range(3):
+        _, _, term, trunc, _ = e.step({a: np.zeros(2) for a in e.agents})
+        assert not any(term.values())
+        assert all(trunc.values()) == (k == 2)
+    assert e.agents == []
+    with pytest.raises(ValueError, match="reset"):
+        e.step({"robot_0": np.zeros(2)})
+
+
+def test_bad_actions_name_the_robot_and_do_not_step():
+    e = enclosing_env.parallel_env()
+    e.reset(seed=0)
+    s0 = e.state()
+    good = {a: np.zeros(2) for a in e.agents}
+    cases = [
+        ({**good, "robot_2": np.array([np.nan, 0.0])}, "robot_2"),
+        ({**good, "robot_4": np.array([0.0, np.inf])}, "robot_4"),
+        ({**good, "robot_1": np.zeros(3)}, "robot_1"),
+        ({**good, "robot_3": np.array([True, False])}, "robot_3"),
+        ({**good, "robot_0": "ab"}, "robot_0"),
+        ({k: v for k, v in good.items() if k != "robot_3"}, "robot_3"),
+        ({**good, "robot_9": np.zeros(2)}, "robot_9"),
+    ]
+    for acts, name in cases:
+        with pytest.raises(ValueError, match=name):
+            e.step(acts)
+        np.testing.assert_array_equal(e.state(), s0)
+        assert e.sim.steps == 0
+
+
+def test_lists_and_ints_accepted_and_clipping_counted():
+    e = enclosing_env.parallel_env()
+    e.reset(seed=0)
+    acts = {a: [1, 0] for a in e.agents}
+    acts["robot_1"] = np.array([20.0, -70.0])
+    _, _, _, _, info = e.step(acts)
+    assert info["robot_1"]["action_clipped"] and info["robot_1"]["clip_count"] == 1
+    assert not info["robot_0"]["action_clipped"]
+
+
+def test_reset_with_initial_state_and_state():
+    e = enclosing_env.parallel_env(n_agents=2)
+    init = np.array([[3.0, 0.0, -np.pi / 2], [-3.0, 0.0, np.pi / 2]])
+    obs, info = e.reset(options={"initial_state": init})
+    np.testing.assert_array_equal(e.state(), init)
+    assert e.state_space.contains(e.state())
+    assert info["robot_0"]["y_e"] == 0.0 and abs(info["robot_0"]["theta_e"]) < 1e-15
+    assert info["robot_0"]["team"]["spacing_error"] == pytest.approx(0.0, abs=1e-12)
+    for bad in (np.zeros((3, 3)), [[0, 0, np.nan], [1, 1, 1]], "x"):
+        with pytest.raises(ValueError, match="initial_state"):
+            e.reset(options={"initial_state": bad})
+
+
+def test_infos_have_documented_keys():
+    e = enclosing_env.parallel_env()
+    _, info = e.reset(seed=1)
+    keys = {"y_e", "theta_e", "psi_minus", "psi_plus", "in_range", "has_neighbour",
+            "reward_components", "action_clipped", "clip_count", "team"}
+    assert keys <= set(info["robot_0"])
+    _, rew, _, _, info = e.step({a: np.zeros(2) for a in e.agents})
+    comps = info["robot_0"]["reward_components"]
+    assert set(comps) == {"orbit", "heading", "spacing", "progress"}
+    w = e.config.reward_weights
+    total = w.orbit * comps["orbit"] + w.heading * comps["heading"] + w.spacing * comps["spacing"] + w.progress * comps["progress"]
+    assert rew["robot_0"] == pytest.approx(total)
+    assert {"spacing_error", "y_error", "theta_error", "formation_holds", "min_distance"} <= set(info["robot_0"]["team"])
+
+
+def test_formation_reward_is_maximal_on_the_orbit():
+    n, R = 4, 3.0
+    phi = np.arange(n) * 2 * np.pi / n
+    init = np.stack([R * np.cos(phi), R * np.sin(phi), phi - np.pi / 2], axis=1)
+    e = enclosing_env.parallel_env(n_agents=n)
+    e.reset(options={"initial_state": init})
+    v = 1.0
+    _, rew, _, _, info = e.step({a: np.array([v, -v / R]) for a in e.agents})  # follow the orbit
+    assert all(r == pytest.approx(0.0, abs=1e-9) for r in rew.values())
+    assert info["robot_0"]["team"]["formation_holds_fine"]
+
+
+def test_config_kwargs_and_preset():
+    e = enclosing_env.parallel_env(preset="paper")
+    assert e.config == EnclosingConfig.preset("paper")
+    e.reset()
+    np.testing.assert_allclose(e.state(), np.array(e.config.initial_state))
+    with pytest.raises(ValueError, match="n_agents"):
+        enclosing_env.parallel_env(preset="paper", n_agents=3)
+    with pytest.raises(ValueError, match="render_mode"):
+        enclosing_env.parallel_env(render_mode="ansi")

@@ -1,0 +1,103 @@
+import numpy as np
+import pytest
+
+import enclosing_env
+from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.core.sim import BatchSim
+
+
+def _random_actions(rng, B, n, c):
+    return rng.uniform(-1.2, 1.2, (B, n, 2)) * [c.v_max / 3, c.omega_max / 10]
+
+
+def test_batch_equals_single_environments():
+    c = EnclosingConfig(max_time=3.0)
+    B = 64
+    batch = BatchSim(c, B)
+    batch.reset(seed=5)
+    singles = []
+    for b in range(B):
+        e = enclosing_env.parallel_env(config=c)
+        e.reset(options={"initial_state": batch.state[b]})
+        singles.append(e)
+    rng = np.random.default_rng(0)
+    for _ in range(c.n_steps):
+        a = _random_actions(rng, B, c.n_agents, c)
+        res = batch.step(a)
+        for b, e in enumerate(singles):
+            obs, rew, *_ , info = e.step({ag: a[b, i] for i, ag in enumerate(e.possible_agents)})
+            np.testing.assert_array_equal(np.stack(list(obs.values())), res.obs[b])
+            np.testing.assert_array_equal(np.array(list(rew.values())), res.reward[b])
+            np.testing.assert_array_equal(e.state(), batch.state[b])
+    assert res.truncated.all()
+
+
+def test_single_env_seed_equals_batch_episode_zero():
+    c = EnclosingConfig()
+    sim = BatchSim(c, 3)
+    sim.reset(seed=9)
+    e = enclosing_env.parallel_env(config=c)
+    e.reset(seed=9)
+    np.testing.assert_array_equal(e.state(), sim.state[0])
+
+
+def test_bad_actions_leave_state_untouched():
+    c = EnclosingConfig()
+    sim = BatchSim(c, 2)
+    sim.reset(seed=1)
+    before = sim.state.copy()
+    bad = np.zeros((2, 5, 2))
+    bad[1, 3, 1] = np.nan
+    with pytest.raises(ValueError, match="env 1, robot 3"):
+        sim.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        sim.step(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="dtype"):
+        sim.step(np.zeros((2, 5, 2), dtype=bool))
+    np.testing.assert_array_equal(sim.state, before)
+    assert sim.steps == 0
+
+
+def test_saturation_counted():
+    c = EnclosingConfig()
+    sim = BatchSim(c, 1)
+    sim.reset(seed=1)
+    a = np.zeros((1, 5, 2))
+    a[0, 2] = [100.0, 0.0]
+    res = sim.step(a)
+    assert res.clipped[0].tolist() == [False, False, True, False, False]
+    assert res.physical_actions[0, 2, 0] == c.v_max
+    sim.step(a)
+    assert sim.clip_count[0].tolist() == [0, 0, 2, 0, 0]
+
+
+def test_normalized_actions_scale_to_bounds():
+    c = EnclosingConfig(action_mode="normalized")
+    sim = BatchSim(c, 1)
+    sim.reset(seed=1)
+    res = sim.step(np.full((1, 5, 2), 0.5))
+    np.testing.assert_allclose(res.physical_actions[0], [[6.0, 25.0]] * 5)
+    res = sim.step(np.full((1, 5, 2), 1.5))
+    assert res.clipped.all()
+
+
+def test_reset_without_seed_continues_seeded_stream():
+    c = EnclosingConfig()
+    a, b = BatchSim(c, 2), BatchSim(c, 2)
+    a.reset(seed=3)
+    b.reset(seed=3)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    first = BatchSim(c, 4)
+    first.reset(seed=3)
+    np.testing.assert_array_equal(first.state[2:], a.state)  # episodes 2, 3
+
+
+def test_bad_seed_and_step_before_reset():
+    sim = BatchSim(EnclosingConfig(), 1)
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.step(np.zeros((1, 5, 2)))
+    for seed in (-1, 1.5, "x", True):
+        with pytest.raises(ValueError, match="seed"):
+            sim.reset(seed=seed)
+    with pytest.raises(ValueError, match="batch_size"):
+        BatchSim(EnclosingConfig(), 0)
