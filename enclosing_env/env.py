@@ -41,7 +41,8 @@ class EnclosingParallelEnv(ParallelEnv):
     | 8   | relay_distance | m    | [0, r_s]     | its distance d_ij                                |
     | 9   | relay_bearing  | rad  | [−π, π)      | its bearing α_ij                                 |
     Unavailable entries are 0 with their flag 0. y_e = d_i0 − R and θ_e = wrap(−α_i0 − π/2) follow
-    (Sec. 3.1). ``obs_mode="sincos"`` appends sin/cos of the two bearings (indices 10–13).
+    (Sec. 3.1). ``obs_mode="sincos"`` appends sin/cos of the two bearings (indices 10–13);
+    ``obs_mode="rl"`` appends n-independent learner features (``core.observation.RL_FIELDS``).
 
     ## Action space (per robot, ``Box`` of shape (2,))
     | idx | name  | unit  | physical mode | normalized mode (scaled by v̄, ω̄) |
@@ -56,7 +57,9 @@ class EnclosingParallelEnv(ParallelEnv):
         r_i = w_o·(−min(|y_e|/R, 1)) + w_h·(−|θ_e|/π) + w_s·(−min(|ψ⁻_i − 2π/n|/π, 1))
               + w_p·clip((d⁻_i0 − d_i0)/(v̄·dt), −1, 1)·[robot was outside D0]
     The spacing term is −1 for robots out of range (0 when n = 1); ψ⁻ = 2π for a robot alone
-    in range. Components are reported in ``infos[agent]["reward_components"]``.
+    in range. ``reward_weights=RewardWeights.rl()`` adds learner shaping (local spacing |ψ⁻ − ψ⁺|,
+    fine-scale terms, a forward-speed floor, a D0-exit penalty; formulas in ``core.reward``).
+    All components are reported in ``infos[agent]["reward_components"]``.
 
     ## Starting state
     ``init``: "in_range" (uniform by area in r0 ≤ d ≤ 2R, headings uniform; default), "square"
@@ -78,7 +81,7 @@ class EnclosingParallelEnv(ParallelEnv):
     ``parallel_env(render_mode=None, *, preset=None, config=None, **fields)`` where fields are
     ``EnclosingConfig``'s: n_agents=5, R=3.0, v_max=12, omega_max=50, r0=0.25, dt=0.05,
     max_time=60.0, max_cycles=None, init="in_range", square_size=30, sensing_radius=inf,
-    target=(0, 0), action_mode="physical", obs_mode="raw", reward_weights, tol=0.05,
+    target=(0, 0), action_mode="physical", action_scale=None, obs_mode="raw", reward_weights, tol=0.05,
     tol_fine=0.01, initial_state=None. ``preset="paper"`` is Section 5 exactly (dt = 0.01).
     """
 

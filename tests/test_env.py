@@ -6,7 +6,8 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test
 
 import enclosing_env
-from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.core.config import EnclosingConfig, RewardWeights
+from enclosing_env.core.reward import REWARD_COMPONENTS
 
 
 @pytest.fixture(autouse=True)
@@ -133,10 +134,10 @@ def test_infos_have_documented_keys():
     assert keys <= set(info["robot_0"])
     _, rew, _, _, info = e.step({a: np.zeros(2) for a in e.agents})
     comps = info["robot_0"]["reward_components"]
-    assert set(comps) == {"orbit", "heading", "spacing", "progress"}
+    assert set(comps) == set(REWARD_COMPONENTS)
     w = e.config.reward_weights
     total = w.orbit * comps["orbit"] + w.heading * comps["heading"] + w.spacing * comps["spacing"] + w.progress * comps["progress"]
-    assert rew["robot_0"] == pytest.approx(total)
+    assert rew["robot_0"] == pytest.approx(total)  # default weights: the four documented terms
     assert {"spacing_error", "y_error", "theta_error", "formation_holds", "min_distance"} <= set(info["robot_0"]["team"])
 
 
@@ -161,3 +162,30 @@ def test_config_kwargs_and_preset():
         enclosing_env.parallel_env(preset="paper", n_agents=3)
     with pytest.raises(ValueError, match="render_mode"):
         enclosing_env.parallel_env(render_mode="ansi")
+
+
+def test_rl_options_reward_and_observation():
+    e = enclosing_env.parallel_env(obs_mode="rl", reward_weights=RewardWeights.rl(), action_mode="normalized",
+                                   action_scale=(3.0, 5.0), n_agents=2)
+    init = np.array([[3.0, 0.0, -np.pi / 2], [-3.0, 0.0, np.pi / 2]])
+    obs, _ = e.reset(options={"initial_state": init})
+    lay = e.sim.layout
+    o = obs["robot_0"]
+    assert o[lay["y_e_norm"]] == 0 and o[lay["cos_theta_e"]] == pytest.approx(1.0) and o[lay["dpsi_norm"]] == 0
+    assert e.observation_space("robot_0").contains(o)
+    # normalised 0.5 → 1.5 m/s with action_scale (3, 5); ω = −v/R follows the orbit: only the
+    # speed floor (speed_ref = 1.5 m/s) is exactly met, so every shaping term is 0.
+    _, rew, _, _, info = e.step({a: np.array([0.5, -0.1]) for a in e.agents})
+    assert all(r == pytest.approx(0.0, abs=1e-9) for r in rew.values())
+    assert info["robot_0"]["reward_components"]["exit"] == 0.0
+    with pytest.raises(ValueError, match="action_scale"):
+        enclosing_env.parallel_env(action_scale=(13.0, 5.0))
+
+
+def test_exit_penalty_on_leaving_D0():
+    e = enclosing_env.parallel_env(n_agents=1, reward_weights=RewardWeights.rl())
+    e.reset(options={"initial_state": np.array([[5.99, 0.0, 0.0]])})
+    _, rew, _, _, info = e.step({"robot_0": np.array([1.0, 0.0])})
+    assert info["robot_0"]["reward_components"]["exit"] == -1.0
+    _, rew, _, _, info = e.step({"robot_0": np.array([1.0, 0.0])})
+    assert info["robot_0"]["reward_components"]["exit"] == 0.0

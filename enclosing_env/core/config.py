@@ -25,24 +25,44 @@ PAPER_INITIAL_STATE: tuple[tuple[float, float, float], ...] = (
 
 INIT_MODES = ("in_range", "square", "paper", "given")
 ACTION_MODES = ("physical", "normalized")
-OBS_MODES = ("raw", "sincos")
+OBS_MODES = ("raw", "sincos", "rl")
 
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the default reward's components (see ``core.reward``). All must be ≥ 0."""
+    """Weights of the reward's components (see ``core.reward``). All must be ≥ 0.
+
+    The first four make the default reward; the others (0 by default) are the learner-oriented
+    shaping terms of ``RewardWeights.rl()``. ``speed_ref`` (m/s, > 0) is the forward speed below
+    which the ``speed`` term penalises.
+    """
 
     orbit: float = 1.0
     heading: float = 0.5
     spacing: float = 1.0
     progress: float = 1.0
+    local_spacing: float = 0.0
+    fine_orbit: float = 0.0
+    fine_heading: float = 0.0
+    fine_spacing: float = 0.0
+    speed: float = 0.0
+    exit: float = 0.0
+    speed_ref: float = 1.5
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             _check_real(f"reward_weights.{f.name}", value)
-            if value < 0:
-                raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be >= 0")
+            if value < 0 or (f.name == "speed_ref" and value == 0):
+                raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be "
+                                 + ("> 0" if f.name == "speed_ref" else ">= 0"))
+
+    @classmethod
+    def rl(cls) -> "RewardWeights":
+        """Shaping for learners: local spacing (ψ⁻ = ψ⁺, n unknown to robots), fine-scale L1
+        terms near the orbit, a soft forward-speed floor and a D0-exit penalty (RL_NOTES.md)."""
+        return cls(orbit=1.0, heading=0.5, spacing=0.0, progress=1.0, local_spacing=1.0,
+                   fine_orbit=0.5, fine_heading=0.25, fine_spacing=0.5, speed=0.5, exit=5.0)
 
 
 @dataclass(frozen=True)
@@ -63,7 +83,9 @@ class EnclosingConfig:
             senses the target. Finite values must be ≥ 4R (the paper's assumption, Sec. 2.2,
             under which robots in D0 sense each other and the target).
         target: position z0 of the stationary target.
-        action_mode: "physical" (v, ω) or "normalized" ([−1, 1]², scaled by (v̄, ω̄)).
+        action_mode: "physical" (v, ω) or "normalized" ([−1, 1]², scaled by ``action_scale``).
+        action_scale: (v, ω) that a normalised action of 1 means; default (v̄, ω̄). Must lie
+            within the bounds: a smaller range gives learners finer control resolution.
         obs_mode: "raw" (the named layout) or "sincos" (raw plus sin/cos of its angles).
         reward_weights: weights of the reward components.
         tol, tol_fine: success tolerances of SPEC §7 (rad and m alike).
@@ -83,6 +105,7 @@ class EnclosingConfig:
     sensing_radius: float = math.inf
     target: tuple[float, float] = (0.0, 0.0)
     action_mode: str = "physical"
+    action_scale: tuple[float, float] | None = None
     obs_mode: str = "raw"
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
     tol: float = 0.05
@@ -125,6 +148,16 @@ class EnclosingConfig:
         for name, allowed in (("init", INIT_MODES), ("action_mode", ACTION_MODES), ("obs_mode", OBS_MODES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: must be one of {allowed}")
+        if self.action_scale is not None:
+            try:
+                scale = tuple(float(v) for v in self.action_scale)
+            except (TypeError, ValueError):
+                raise ValueError(f"action_scale={self.action_scale!r} is invalid: must be (v, omega)") from None
+            if (len(scale) != 2 or not all(math.isfinite(v) and v > 0 for v in scale)
+                    or scale[0] > self.v_max or scale[1] > self.omega_max):
+                raise ValueError(f"action_scale={self.action_scale!r} is invalid: must be two numbers in "
+                                 f"(0, v_max={self.v_max}] and (0, omega_max={self.omega_max}]")
+            set_(self, "action_scale", scale)
         if isinstance(self.reward_weights, Mapping):
             set_(self, "reward_weights", _build(RewardWeights, dict(self.reward_weights), "reward_weights."))
         elif not isinstance(self.reward_weights, RewardWeights):
@@ -210,6 +243,8 @@ class EnclosingConfig:
         """Plain JSON-friendly dict (``inf`` stays a float)."""
         out = dataclasses.asdict(self)
         out["target"] = list(self.target)
+        if self.action_scale is not None:
+            out["action_scale"] = list(self.action_scale)
         if self.initial_state is not None:
             out["initial_state"] = [list(r) for r in self.initial_state]
         return out

@@ -19,7 +19,10 @@ idx   name                unit   range           meaning
 ====  ==================  =====  ==============  ==================================================
 
 ``obs_mode="sincos"`` appends sin/cos of the two bearings (indices 10–13) without changing the
-meaning of indices 0–9. Use ``layout(obs_mode)[name]`` rather than bare numbers.
+meaning of indices 0–9. ``obs_mode="rl"`` appends learner-friendly features computed from the raw
+ones (indices 10–22; see ``RL_FIELDS``): normalised and fine-scale copies of y_e, θ_e and
+Δψ = ψ⁻ − ψ⁺ — all local and independent of n — plus a far-field distance that never saturates.
+Use ``layout(obs_mode)[name]`` rather than bare numbers.
 """
 
 from __future__ import annotations
@@ -38,6 +41,13 @@ RAW_FIELDS: tuple[str, ...] = (
 SINCOS_FIELDS: tuple[str, ...] = (
     "sin_alpha_target", "cos_alpha_target", "sin_relay_bearing", "cos_relay_bearing",
 )
+#: Learner features (obs_mode="rl"), appended after the raw fields. FINE_SCALE sets the fine copies.
+RL_FIELDS: tuple[str, ...] = (
+    "y_e_norm", "y_e_fine", "sin_theta_e", "cos_theta_e", "theta_e_fine", "dpsi_norm", "dpsi_fine",
+    "far_field", "sin_alpha_target", "cos_alpha_target", "sin_relay_bearing", "cos_relay_bearing",
+    "in_d0",
+)
+FINE_SCALE = 0.25
 #: The default layout's field names, in index order.
 OBS_FIELDS = RAW_FIELDS
 
@@ -75,15 +85,20 @@ def layout(obs_mode: str = "raw", sensing_radius: float = np.inf) -> ObsLayout:
         fields = RAW_FIELDS + SINCOS_FIELDS
         low += [-1, -1, -1, -1]
         high += [1, 1, 1, 1]
+    elif obs_mode == "rl":
+        fields = RAW_FIELDS + RL_FIELDS
+        low += [-1] * 7 + [0] + [-1] * 4 + [0]
+        high += [1] * 7 + [inf] + [1] * 4 + [1]
     elif obs_mode != "raw":
-        raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw' or 'sincos'")
+        raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw', 'sincos' or 'rl'")
     return ObsLayout(fields, tuple(float(v) for v in low), tuple(float(v) for v in high))
 
 
-def build_observation(m: Measurements, obs_mode: str = "raw") -> np.ndarray:
-    """Observation array (B, n, obs_dim), float32, from the measurements."""
+def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0) -> np.ndarray:
+    """Observation array (B, n, obs_dim), float32, from the measurements (R for ``"rl"``)."""
     B, n = m.d.shape
-    dim = len(RAW_FIELDS) + (len(SINCOS_FIELDS) if obs_mode == "sincos" else 0)
+    extra = {"raw": (), "sincos": SINCOS_FIELDS, "rl": RL_FIELDS}[obs_mode]
+    dim = len(RAW_FIELDS) + len(extra)
     obs = np.zeros((B, n, dim), dtype=np.float32)
     sensed = m.target_sensed
     obs[..., 0] = m.in_range
@@ -101,6 +116,40 @@ def build_observation(m: Measurements, obs_mode: str = "raw") -> np.ndarray:
         obs[..., 11] = np.where(sensed, np.cos(m.alpha), 0.0)
         obs[..., 12] = np.where(m.relay.flag, np.sin(m.relay.bearing), 0.0)
         obs[..., 13] = np.where(m.relay.flag, np.cos(m.relay.bearing), 0.0)
+    if obs_mode == "rl":
+        rl_features(obs[..., :len(RAW_FIELDS)], R, out=obs[..., len(RAW_FIELDS):])
     # float32 rounding can lift a value just below 2π (or π) onto the bound; keep it inside.
     np.minimum(obs[..., 5:7], np.float32(2 * np.pi), out=obs[..., 5:7])
     return obs
+
+
+def rl_features(raw: np.ndarray, R: float, out: np.ndarray | None = None) -> np.ndarray:
+    """The ``RL_FIELDS`` from a raw observation (..., 10): a robot computes them itself.
+
+    y_e, θ_e come from ``orbit_errors`` (d, α) like everywhere else; unavailable values are 0.
+    """
+    from .sensing import orbit_errors
+
+    lay = layout("raw")
+    sensed = raw[..., lay["target_sensed"]] > 0
+    d = raw[..., lay["d_target"]].astype(np.float64)
+    y_e, th_e = orbit_errors(d, raw[..., lay["alpha_target"]].astype(np.float64), R)
+    y_e, th_e = np.where(sensed, y_e, 0.0), np.where(sensed, th_e, 0.0)
+    has = raw[..., lay["has_neighbour"]] > 0
+    dpsi = np.where(has, raw[..., lay["psi_minus"]].astype(np.float64) - raw[..., lay["psi_plus"]], 0.0)
+    alpha, rb = raw[..., lay["alpha_target"]], raw[..., lay["relay_bearing"]]
+    relay = raw[..., lay["relay_flag"]] > 0
+    feats = (
+        np.clip(y_e / R, -1, 1), np.clip(y_e / FINE_SCALE, -1, 1),
+        np.where(sensed, np.sin(th_e), 0.0), np.where(sensed, np.cos(th_e), 0.0),
+        np.clip(th_e / FINE_SCALE, -1, 1), dpsi / (2.0 * np.pi), np.clip(dpsi / FINE_SCALE, -1, 1),
+        np.where(sensed, np.log1p(np.maximum(y_e, 0.0) / R), 0.0),
+        np.where(sensed, np.sin(alpha), 0.0), np.where(sensed, np.cos(alpha), 0.0),
+        np.where(relay, np.sin(rb), 0.0), np.where(relay, np.cos(rb), 0.0),
+        (sensed & (d <= 2.0 * R)).astype(np.float64),
+    )
+    if out is None:
+        out = np.empty(raw.shape[:-1] + (len(RL_FIELDS),), dtype=np.float32)
+    for k, f in enumerate(feats):
+        out[..., k] = f
+    return out

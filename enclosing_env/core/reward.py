@@ -1,27 +1,38 @@
-"""The default dense reward, per robot, scale-free (every component lies in [−1, 1]).
+"""The dense reward, per robot, scale-free: every component lies in [−1, 1].
 
-With y_e, θ_e from Sec. 3.1, ψ⁻ from Sec. 3.1 (ψ⁻ = 2π for a robot in range with no other robot
-in range), d_i0 and its value d⁻ one step earlier:
+With y_e, θ_e from Sec. 3.1, ψ± from Sec. 3.1 (ψ⁻ = 2π for a robot in range with no other robot
+in range), Δψ = ψ⁻ − ψ⁺, d_i0 and its value d⁻ one step earlier, v the applied forward speed:
 
+default components (weights 1, 0.5, 1, 1):
     orbit    = −min(|y_e| / R, 1)
     heading  = −|θ_e| / π
     spacing  = −min(|ψ⁻ − 2π/n| / π, 1)   for robots in range; −1 outside (0 when n = 1)
     progress = clip((d⁻ − d_i0) / (v̄·dt), −1, 1)   for robots that were outside D0, else 0
+shaping components (weight 0 unless chosen, e.g. ``RewardWeights.rl()``):
+    local_spacing = −min(|Δψ| / π, 1) in range with a neighbour, −1 out of range, else 0
+    fine_orbit    = −min(|y_e| / 0.1, 1);  fine_heading = −min(|θ_e| / 0.1, 1)
+    fine_spacing  = −min(|Δψ| / 0.1, 1) in range with a neighbour, −1 out of range, else 0
+    speed         = −clip(1 − v / speed_ref, 0, 1)   (a soft floor on forward speed)
+    exit          = −1 on the step a robot leaves D0
 
-    r_i = w_orbit·orbit + w_heading·heading + w_spacing·spacing + w_progress·progress
+    r_i = Σ_k w_k · component_k
 
-The components are SPEC §7's errors, made per-robot and normalised; the progress term rewards
-closing in on D0 from outside (Sec. 4), at most 1 per step at full speed.
+The default terms are SPEC §7's errors made per-robot; the progress term rewards closing in on
+D0 from outside (Sec. 4). The shaping terms follow RL_NOTES.md: robots do not know n, so the
+learnable spacing signal is the local one (ψ⁻ = ψ⁺ at the even formation); fine L1 terms give a
+gradient near the orbit; without the speed floor, policies learn to park on the circle.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .config import RewardWeights
+from .config import EnclosingConfig, RewardWeights
 from .sensing import Measurements
 
-REWARD_COMPONENTS: tuple[str, ...] = ("orbit", "heading", "spacing", "progress")
+REWARD_COMPONENTS: tuple[str, ...] = ("orbit", "heading", "spacing", "progress", "local_spacing",
+                                      "fine_orbit", "fine_heading", "fine_spacing", "speed", "exit")
+FINE = 0.1  # about twice the success tolerance (RL_NOTES.md)
 
 
 def effective_psi_minus(m: Measurements) -> np.ndarray:
@@ -29,21 +40,41 @@ def effective_psi_minus(m: Measurements) -> np.ndarray:
     return np.where(m.sep.has_neighbour, m.sep.psi_minus, 2.0 * np.pi)
 
 
-def reward_components(m: Measurements, d_prev: np.ndarray, n_agents: int, R: float,
-                      v_max: float, dt: float) -> dict[str, np.ndarray]:
-    """The four components, each (B, n), in [−1, 1]."""
-    orbit = -np.minimum(np.abs(m.y_e) / R, 1.0)
-    heading = -np.abs(m.theta_e) / np.pi
-    if n_agents == 1:
-        spacing = np.zeros_like(orbit)
+def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
+                      config: EnclosingConfig) -> dict[str, np.ndarray]:
+    """All components, each (B, n), in [−1, 1]."""
+    R, n = config.R, config.n_agents
+    ay, ath = np.abs(m.y_e), np.abs(m.theta_e)
+    inr, has = m.in_range, m.sep.has_neighbour
+    out_val = -1.0 if n > 1 else 0.0  # out of range there is no spacing to speak of
+    if n == 1:
+        spacing = np.zeros_like(ay)
     else:
-        err = np.minimum(np.abs(effective_psi_minus(m) - 2.0 * np.pi / n_agents) / np.pi, 1.0)
-        spacing = np.where(m.in_range, -err, -1.0)
+        err = np.minimum(np.abs(effective_psi_minus(m) - 2.0 * np.pi / n) / np.pi, 1.0)
+        spacing = np.where(inr, -err, -1.0)
+    adpsi = np.abs(m.sep.psi_minus - m.sep.psi_plus)
+    local = np.where(has, -np.minimum(adpsi / np.pi, 1.0), np.where(inr, 0.0, out_val))
+    fine_sp = np.where(has, -np.minimum(adpsi / FINE, 1.0), np.where(inr, 0.0, out_val))
     was_out = d_prev > 2.0 * R
-    progress = np.where(was_out, np.clip((d_prev - m.d) / (v_max * dt), -1.0, 1.0), 0.0)
-    return {"orbit": orbit, "heading": heading, "spacing": spacing, "progress": progress}
+    return {
+        "orbit": -np.minimum(ay / R, 1.0),
+        "heading": -ath / np.pi,
+        "spacing": spacing,
+        "progress": np.where(was_out, np.clip((d_prev - m.d) / (config.v_max * config.dt), -1.0, 1.0), 0.0),
+        "local_spacing": local,
+        "fine_orbit": -np.minimum(ay / FINE, 1.0),
+        "fine_heading": -np.minimum(ath / FINE, 1.0),
+        "fine_spacing": fine_sp,
+        "speed": -np.clip(1.0 - v / config.reward_weights.speed_ref, 0.0, 1.0),
+        "exit": -(~was_out & ~m.in_d0).astype(np.float64),
+    }
 
 
 def total_reward(components: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
-    """Weighted sum of the components."""
-    return sum(getattr(weights, k) * components[k] for k in REWARD_COMPONENTS)
+    """Weighted sum of the components (zero weights skipped)."""
+    total = np.zeros_like(components["orbit"])
+    for k in REWARD_COMPONENTS:
+        w = getattr(weights, k)
+        if w:
+            total += w * components[k]
+    return total

@@ -57,7 +57,7 @@ class BatchSim:
         self.B = int(batch_size)
         self.n = config.n_agents
         self.layout = layout(config.obs_mode, config.sensing_radius)
-        self._bound = np.array([config.v_max, config.omega_max])
+        self._bound = np.array(config.action_scale or (config.v_max, config.omega_max))
         self._normalized = config.action_mode == "normalized"
         self._root: int | None = None
         self._next_episode = 0
@@ -105,7 +105,7 @@ class BatchSim:
         c = self.config
         self.measurements = sense(self.state, c.R, c.r0, c.target, c.sensing_radius)
         self.team = team_metrics(self.measurements, self.state[..., :2], self.n, c.tol, c.tol_fine)
-        return build_observation(self.measurements, c.obs_mode)
+        return build_observation(self.measurements, c.obs_mode, c.R)
 
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: Any) -> np.ndarray:
@@ -141,7 +141,7 @@ class BatchSim:
         self.steps += 1
         self.clip_count += clipped
         obs = self._observe()
-        comps = reward_components(self.measurements, d_prev, self.n, c.R, c.v_max, c.dt)
+        comps = reward_components(self.measurements, d_prev, a[..., 0], c)
         trunc = np.full(self.B, self.steps >= c.n_steps)
         return StepResult(obs, total_reward(comps, c.reward_weights), comps, clipped, trunc,
                           self.team, self.measurements, a)
