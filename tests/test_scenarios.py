@@ -44,3 +44,10 @@ def test_paper_starts():
     np.testing.assert_array_equal(s[1], s[0])
     # three robots start in D0 (Sec. 5)
     assert (np.hypot(s[0, :, 0], s[0, :, 1]) <= 6.0).sum() == 3
+
+
+def test_mixed_draws_both_kinds():
+    c = EnclosingConfig(init="mixed", n_agents=20)
+    s = initial_states(c, 0, range(40))
+    far = (np.hypot(s[..., 0], s[..., 1]) > 2 * c.R).any(axis=1)
+    assert 5 < far.sum() < 35  # square episodes put someone outside D0; in_range ones never

@@ -23,7 +23,7 @@ PAPER_INITIAL_STATE: tuple[tuple[float, float, float], ...] = (
     (-3.0, 0.0, 0.2 * math.pi),
 )
 
-INIT_MODES = ("in_range", "square", "paper", "given")
+INIT_MODES = ("in_range", "square", "mixed", "paper", "given")
 ACTION_MODES = ("physical", "normalized")
 OBS_MODES = ("raw", "sincos", "rl")
 
@@ -77,7 +77,7 @@ class EnclosingConfig:
         dt: control period (s): inputs are held over dt and integrated exactly.
         max_time: episode length (s); ignored when ``max_cycles`` is set.
         max_cycles: episode length in steps (overrides ``max_time``).
-        init: start-state generator: "in_range", "square", "paper" or "given".
+        init: start-state generator: "in_range", "square", "mixed", "paper" or "given".
         square_size: side L (m) of the square for ``init="square"``.
         sensing_radius: range of every robot's sensor (m); ``inf`` (default) means every robot
             senses the target. Finite values must be ≥ 4R (the paper's assumption, Sec. 2.2,

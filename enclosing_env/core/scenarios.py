@@ -9,6 +9,8 @@ the batch size, on other episodes, or on the policy being evaluated.
 * ``in_range`` — positions uniform by area in the annulus r0 ≤ d ≤ 2R, headings uniform.
 * ``square``   — positions uniform in an L×L square centred on the target, outside Z0,
                  headings uniform.
+* ``mixed``    — each episode is ``in_range`` or ``square`` with probability 1/2 (for training
+                 learners that must cope with both).
 """
 
 from __future__ import annotations
@@ -29,7 +31,10 @@ def episode_rng(root_entropy: int | Sequence[int], episode: int) -> np.random.Ge
 def _draw(config: EnclosingConfig, rng: np.random.Generator) -> np.ndarray:
     n = config.n_agents
     out = np.empty((n, 3))
-    if config.init == "in_range":
+    init = config.init
+    if init == "mixed":
+        init = "in_range" if rng.random() < 0.5 else "square"
+    if init == "in_range":
         u = rng.random((n, 2))
         r0, rmax = config.r0, 2.0 * config.R
         d = np.sqrt(r0 * r0 + u[:, 0] * (rmax * rmax - r0 * r0))  # uniform by area

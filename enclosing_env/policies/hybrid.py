@@ -1,0 +1,336 @@
+"""The paper's hybrid law (12) as a reference policy (SPEC §3–§5; Lan, Yan & Lin 2010, Sec. 3–5).
+
+Each robot acts from its own observation vector alone: d_i0 and α_i0 give the reduced
+coordinates (y_e, θ_e) of Sec. 3.1 (through ``core.sensing.orbit_errors``, the one place they are
+computed), (y_e, θ_e) picks the cell of the partition of S0 (Fig. 6), and the cell picks the law:
+
+=======  =========  ==================================================================
+region   law        what it does
+=======  =========  ==================================================================
+S        (4)        converge to the clockwise orbit; Γ(ψ⁻ − ψ⁺) evens out the spacing
+S1, S2   (8), (9)   feedback linearisation towards (0, ±(a − ε)); Sat_δ avoids sin θ_e = 0
+S3, S4   (10), (11) turn at constant rate −k4 / +k5 until S (or S2 / S1) is reached
+OUT      (SPEC §4)  outside D0 or target not sensed: v = v_out cos α, ω = k_α α
+=======  =========  ==================================================================
+
+The result is saturated to (v̄, ω̄) with ``core.dynamics.saturate``; with admissible gains
+(``check_gains`` returns nothing) the saturation never acts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from ..core.config import EnclosingConfig
+from ..core.dynamics import saturate, wrap_angle
+from ..core.observation import layout
+from ..core.sensing import orbit_errors
+
+#: Floor on d_i0 = R + y_e in the terms v·cos θ_e / (R + y_e): only a robot closer than this to
+#: the target (deep in Z0, where no robot should be) sees it, and it keeps ω finite at d = 0.
+_D_FLOOR = 1e-9
+
+
+class Region(IntEnum):
+    """Cells of the partition of S0 (SPEC §3, the paper's Fig. 6), plus OUT (outside D0)."""
+
+    S = 0
+    S1 = 1
+    S2 = 2
+    S3 = 3
+    S4 = 4
+    OUT = 5
+
+
+@dataclass(frozen=True)
+class HybridGains:
+    """Parameters of the hybrid law (12). Defaults are the paper's Section 5 values.
+
+    Attributes:
+        gamma0: spacing gain γ0 of Γ in law (4).
+        c: nominal angular speed on the orbit (rad/s), law (4).
+        a: size of the invariant set S (Sec. 3.1), 0 < a < min(π/2, R).
+        eps: ε, the margin of S1/S2 (Sec. 3.1).
+        k: gain of law (4).
+        k1, k2: gains of laws (8), (9).
+        k3, k4, k5: gains of laws (10), (11).
+        delta: δ of Sat_δ; ``None`` means sin ε (the paper's choice, eq. (8)).
+        v_out: forward speed of the tracking law outside D0 (SPEC §4); ``None`` means c·R of the
+            policy's configuration, resolved when the policy is built.
+        k_alpha: turning gain k_α of the tracking law outside D0 (SPEC §4).
+        swap_spacing_sign: for tests and ablation only — use Γ(ψ⁺ − ψ⁻) instead of the printed
+            Γ(ψ⁻ − ψ⁺), which makes robots bunch instead of spreading out.
+
+    Only what would make the law undefined is refused here (``ValueError``: non-finite values,
+    k ≤ 0, δ ≤ 0, v_out < 0, k_α < 0); the paper's admissibility constraints (SPEC §5) are
+    reported by ``check_gains``. Use ``replace`` rather than ``dataclasses.replace`` so that a
+    default δ follows a new ε.
+    """
+
+    gamma0: float = 0.24
+    c: float = 0.5
+    a: float = 1.3
+    eps: float = 0.1
+    k: float = 4.0
+    k1: float = 0.4
+    k2: float = 0.3
+    k3: float = 1.0
+    k4: float = 1.0
+    k5: float = 1.0
+    delta: float | None = None
+    v_out: float | None = None
+    k_alpha: float = 2.0
+    swap_spacing_sign: bool = False
+    # True when δ was defaulted to sin ε (so that ``replace(eps=...)`` re-derives it).
+    delta_is_default: bool = field(default=False, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("swap_spacing_sign", "delta_is_default") or value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{f.name}={value!r} is invalid: must be a real number")
+            if not math.isfinite(float(value)):
+                raise ValueError(f"{f.name}={value!r} is invalid: must be finite")
+            set_(self, f.name, float(value))
+        if not isinstance(self.swap_spacing_sign, (bool, np.bool_)):
+            raise ValueError(f"swap_spacing_sign={self.swap_spacing_sign!r} is invalid: must be a bool")
+        if self.delta is None:
+            set_(self, "delta", math.sin(self.eps))
+            set_(self, "delta_is_default", True)
+        if self.k <= 0:
+            raise ValueError(f"k={self.k!r} is invalid: must be > 0 (law (4) divides by k)")
+        if self.delta <= 0:
+            raise ValueError(f"delta={self.delta!r} is invalid: must be > 0 (law (8) divides by Sat_delta, "
+                             "which is at least delta in size); with eps <= 0 give delta explicitly")
+        if self.v_out is not None and self.v_out < 0:
+            raise ValueError(f"v_out={self.v_out!r} is invalid: must be >= 0 or None (c*R)")
+        if self.k_alpha < 0:
+            raise ValueError(f"k_alpha={self.k_alpha!r} is invalid: must be >= 0")
+
+    @classmethod
+    def paper(cls) -> HybridGains:
+        """Section 5: γ0 = 0.24, c = 0.5, a = 1.3, ε = 0.1, k = 4, k1 = 0.4, k2 = 0.3, k3 = k4 = k5 = 1."""
+        return cls(gamma0=0.24, c=0.5, a=1.3, eps=0.1, k=4.0, k1=0.4, k2=0.3, k3=1.0, k4=1.0, k5=1.0)
+
+    def replace(self, **changes: Any) -> HybridGains:
+        """A copy with some fields changed; a defaulted δ is re-derived from the new ε."""
+        base = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
+        if self.delta_is_default and "delta" not in changes:
+            base["delta"] = None
+        base.update(changes)
+        return type(self)(**base)
+
+
+# ---------------------------------------------------------------------- admissibility (SPEC §5)
+def check_gains(gains: HybridGains, config: EnclosingConfig) -> list[str]:
+    """Every violated admissibility constraint, as "constraint: value vs bound" messages.
+
+    The constraints of SPEC §5 (the paper's Sec. 3, which guarantee |v| ≤ v̄ and |ω| ≤ ω̄ in
+    D0), preceded by those of the partition (Sec. 3.1: 0 < a < min(π/2, R), 0 < ε < a) and
+    followed by those of our tracking law outside D0 (SPEC §4: 0 < v_out ≤ v̄, k_α·π ≤ ω̄, and
+    k_α > v_out/(2R) for the bearing to decay). The paper's own values violate exactly one:
+    k1 = 0.4 > δ·v̄/R = 0.39933.
+    """
+    g, R, vb, wb, r0 = gains, config.R, config.v_max, config.omega_max, config.r0
+    a, eps, delta = g.a, g.eps, g.delta
+    v_out = g.v_out if g.v_out is not None else g.c * R
+    out: list[str] = []
+
+    def upper(name: str, value: float, bound: float, strict: bool = False, positive: bool = True) -> None:
+        """Check 0 < value <= bound (or < bound when strict)."""
+        rel = "<" if strict else "<="
+        label = f"0 < {name} {rel} {_BOUND_LABELS[name]}" if positive else f"{name} {rel} {_BOUND_LABELS[name]}"
+        if positive and not value > 0:
+            out.append(f"{label}: {name} = {value:.5g} <= 0")
+        elif (value >= bound) if strict else (value > bound):
+            out.append(f"{label}: {value:.5g} {'>=' if strict else '>'} {bound:.5g}")
+
+    upper("a", a, min(math.pi / 2, R), strict=True)
+    upper("eps", eps, a, strict=True)
+    b = wb / vb - (a + math.cos(a) / (R - a)) if R != a else -math.inf
+    if not b > 0:
+        out.append(f"b = omega_max/v_max - (a + cos a/(R - a)) > 0: b = {b:.5g} <= 0")
+        out.append(f"k >= max(1, (a + 2 sin a)/b): bound undefined since b = {b:.5g} <= 0")
+    else:
+        k_min = max(1.0, (a + 2.0 * math.sin(a)) / b)
+        if g.k < k_min:
+            out.append(f"k >= max(1, (a + 2 sin a)/b): {g.k:.5g} < {k_min:.5g}")
+    vcap = vb * math.cos(a) / (R + a)  # the speed budget of law (4) on S
+    upper("gamma0", g.gamma0, vcap, strict=True)
+    upper("c", g.c, vcap - g.gamma0)
+    upper("k1", g.k1, delta * vb / R)
+    upper("k2", g.k2, (r0 * wb - vb) / (r0 * (math.pi - a + eps)))
+    if not g.k1 > g.k2:
+        out.append(f"k1 > k2: {g.k1:.5g} <= {g.k2:.5g}")
+    upper("k3", g.k3, vb / (a - eps) if a > eps else -math.inf)
+    upper("k4", g.k4, wb - vb / R)
+    upper("k5", g.k5, wb - vb / r0)
+    upper("v_out", v_out, vb)
+    upper("k_alpha*pi", g.k_alpha * math.pi, wb, positive=False)
+    if not g.k_alpha > v_out / (2.0 * R):
+        out.append(f"k_alpha > v_out/(2R): {g.k_alpha:.5g} <= {v_out / (2.0 * R):.5g}")
+    return out
+
+
+_BOUND_LABELS: dict[str, str] = {
+    "a": "min(pi/2, R)",
+    "eps": "a",
+    "gamma0": "v_max cos a/(R + a)",
+    "c": "v_max cos a/(R + a) - gamma0",
+    "k1": "delta*v_max/R",
+    "k2": "(r0 omega_max - v_max)/(r0 (pi - a + eps))",
+    "k3": "v_max/(a - eps)",
+    "k4": "omega_max - v_max/R",
+    "k5": "omega_max - v_max/r0",
+    "v_out": "v_max",
+    "k_alpha*pi": "omega_max",
+}
+
+
+# ---------------------------------------------------------------------- partition (SPEC §3)
+def classify(y_e: np.ndarray, theta_e: np.ndarray, a: float, eps: float) -> np.ndarray:
+    """Region code (``Region`` S…S4) of each (y_e, θ_e), elementwise (Sec. 3.1, Fig. 6).
+
+    S is closed (ties go to S); then S1 = {θ_e ≥ a − ε}, S2 = {θ_e ≤ −a + ε}, S3 = rest with
+    y_e > 0, S4 = rest with y_e ≤ 0 (y_e = 0 outside S cannot occur when ε < a). θ_e is wrapped
+    to [−π, π) first, so θ_e = π counts as −π (S2). Points outside S0 — y_e < −R + r0 (Z0) or
+    y_e > R — are classified by the same rules: the laws stay defined there, and the caller
+    decides what "outside D0" means (``HybridPolicy`` uses OUT for d_i0 > 2R).
+    """
+    y = np.asarray(y_e, dtype=np.float64)
+    th = wrap_angle(np.asarray(theta_e, dtype=np.float64))
+    in_s = (np.abs(y) <= a) & (np.abs(th) <= a) & (np.abs(y + th) <= a)
+    return np.select(
+        [in_s, th >= a - eps, th <= -a + eps, y > 0.0],
+        [Region.S, Region.S1, Region.S2, Region.S3],
+        default=Region.S4,
+    ).astype(np.int64)
+
+
+def sat_delta(x: np.ndarray, delta: float) -> np.ndarray:
+    """Sat_δ of eq. (8): x where |x| ≥ δ, +δ on [0, δ), −δ on (−δ, 0). Keeps |x| ≥ δ (not a clip)."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(np.abs(x) >= delta, x, np.where(x >= 0.0, delta, -delta))
+
+
+def gamma(x: np.ndarray, gamma0: float) -> np.ndarray:
+    """Γ of law (4): 0 for x ≥ 0, −γ0 for x < 0."""
+    return np.where(np.asarray(x) >= 0.0, 0.0, -gamma0)
+
+
+# ---------------------------------------------------------------------- the policy
+class HybridPolicy:
+    """The hybrid control (12) with the tracking law of SPEC §4 outside D0.
+
+    A pure function of the observation: ``act(obs)`` for obs of shape (..., obs_dim) — one
+    robot (obs_dim,), a team (n, obs_dim), a batch (B, n, obs_dim) — returns physical (v, ω) of
+    shape (..., 2), computed row by row from that robot's own measurements. It holds only the
+    configuration's constants (R, v̄, ω̄, the layout) and the gains; it never sees a simulator.
+
+    Constructing it with gains that violate SPEC §5 warns (``UserWarning``, listing them); the
+    paper's own gains do (k1), by 0.17 %.
+    """
+
+    def __init__(self, config: EnclosingConfig, gains: HybridGains | None = None) -> None:
+        self.config = config
+        self.gains = HybridGains.paper() if gains is None else gains
+        self.violations = check_gains(self.gains, config)
+        if self.violations:
+            warnings.warn(
+                "HybridPolicy gains violate the admissibility constraints of SPEC §5 (|v| <= v_max, "
+                "|omega| <= omega_max not guaranteed): " + "; ".join(self.violations),
+                UserWarning, stacklevel=2,
+            )
+        g = self.gains
+        self.v_out = g.v_out if g.v_out is not None else g.c * config.R
+        self.layout = layout(config.obs_mode, config.sensing_radius)
+        self._idx = {name: self.layout[name] for name in (
+            "target_sensed", "d_target", "alpha_target", "has_neighbour",
+            "psi_minus", "psi_plus", "relay_flag", "relay_bearing")}
+
+    # -------------------------------------------------------------- public API
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Saturated physical actions (..., 2) = (v, ω)."""
+        return self.act_with_info(obs)[0]
+
+    def modes(self, obs: np.ndarray) -> np.ndarray:
+        """Region code (``Region``) of each robot, shape (...)."""
+        return self._regions(self._fields(obs))
+
+    def act_with_info(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(actions (..., 2), regions (...), saturated (...)): the law, the cell that chose it,
+        and whether the saturation to (v̄, ω̄) changed it."""
+        f = self._fields(obs)
+        region = self._regions(f)
+        raw = self._law(f, region)
+        actions, saturated = saturate(raw, self.config.v_max, self.config.omega_max)
+        return actions, region, saturated
+
+    # -------------------------------------------------------------- internals
+    def _fields(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        o = np.asarray(obs, dtype=np.float64)  # float32 observations; compute in float64
+        if o.ndim < 1 or o.shape[-1] != self.layout.dim:
+            raise ValueError(f"observation has shape {o.shape}, expected (..., {self.layout.dim}) "
+                             f"for obs_mode={self.config.obs_mode!r}")
+        if not np.all(np.isfinite(o)):
+            raise ValueError("observation contains non-finite values")
+        f = {name: o[..., i] for name, i in self._idx.items()}
+        f["y_e"], f["theta_e"] = orbit_errors(f["d_target"], f["alpha_target"], self.config.R)
+        return f
+
+    def _regions(self, f: dict[str, np.ndarray]) -> np.ndarray:
+        inside = (f["target_sensed"] > 0.5) & (f["d_target"] <= 2.0 * self.config.R)
+        cell = classify(f["y_e"], f["theta_e"], self.gains.a, self.gains.eps)
+        return np.where(inside, cell, np.int64(Region.OUT))
+
+    def _law(self, f: dict[str, np.ndarray], region: np.ndarray) -> np.ndarray:
+        g, R = self.gains, self.config.R
+        y, th = f["y_e"], f["theta_e"]
+        s, co = np.sin(th), np.cos(th)
+        d = np.maximum(R + y, _D_FLOOR)
+        in_s = region == Region.S
+
+        # Law (4). cos θ_e ≥ cos a > 0 in S; elsewhere the value is discarded, so any safe
+        # denominator will do.
+        gap = f["psi_minus"] - f["psi_plus"]
+        if g.swap_spacing_sign:
+            gap = -gap
+        speed = np.where(f["has_neighbour"] > 0.5, g.c - gamma(gap, g.gamma0), g.c)
+        v4 = speed * d / np.where(in_s, co, 1.0)
+        w4 = v4 * (-(y + g.k * th + 2.0 * s) / g.k - co / d)
+
+        # Laws (8), (9): the same v; Sat_δ(sin θ_e) is never smaller than δ > 0 in size.
+        v89 = -g.k1 * y / sat_delta(s, g.delta)
+        w8 = -g.k2 * (th - g.a + g.eps) - v89 * co / d
+        w9 = -g.k2 * (th + g.a - g.eps) - v89 * co / d
+
+        # Laws (10), (11).
+        v10 = -g.k3 * th
+        w10 = -g.k4 - v10 * co / d
+        v11 = g.k3 * th
+        w11 = g.k5 - v11 * co / d
+
+        # Outside D0 (SPEC §4): track the target if sensed, else the relay; nothing → stop.
+        sensed = f["target_sensed"] > 0.5
+        follows = sensed | (f["relay_flag"] > 0.5)
+        alpha = np.where(sensed, f["alpha_target"], f["relay_bearing"])
+        v_out = np.where(follows, self.v_out * np.cos(alpha), 0.0)
+        w_out = np.where(follows, g.k_alpha * alpha, 0.0)
+
+        conds = [in_s, region == Region.S1, region == Region.S2, region == Region.S3, region == Region.S4]
+        v = np.select(conds, [v4, v89, v89, v10, v11], default=v_out)
+        w = np.select(conds, [w4, w8, w9, w10, w11], default=w_out)
+        return np.stack([v, w], axis=-1)
+
+
+__all__ = ["HybridGains", "HybridPolicy", "Region", "check_gains", "classify", "gamma", "sat_delta"]
