@@ -1,0 +1,90 @@
+"""Policy specs as strings, for the command line: ``make_policy("hybrid", config)``.
+
+A spec is one of:
+
+* ``hybrid``   — the paper's hybrid law, ``policies.hybrid.HybridPolicy(config)``
+* ``random``   — uniform in the action box [−v̄, v̄] × [−ω̄, ω̄], from its own seeded generator
+* ``zero``     — v = ω = 0 (the robots stay where they are)
+* ``module:callable`` — ``module.callable(config)`` must return an object with ``act(obs)``
+  (``callable`` may be dotted, e.g. ``mypkg.agents:Factory.build``)
+
+Every policy returns physical (v, ω), shape (..., 2) for observations (..., obs_dim).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+import numpy as np
+
+from ..core.config import EnclosingConfig
+from .base import Policy
+
+BUILTIN_POLICIES = ("hybrid", "random", "zero")
+
+
+class ZeroPolicy:
+    """v = ω = 0 for every robot."""
+
+    def __init__(self, config: EnclosingConfig) -> None:
+        self.config = config
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(obs)[:-1] + (2,))
+
+
+class RandomPolicy:
+    """Uniform in the physical action box; reproducible from ``seed`` (not pure: it draws)."""
+
+    def __init__(self, config: EnclosingConfig, seed: int | None = None) -> None:
+        self.config = config
+        self._bound = np.array([config.v_max, config.omega_max])
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-self._bound, self._bound, size=np.shape(obs)[:-1] + (2,))
+
+
+def _resolve(spec: str) -> Callable[..., object]:
+    mod_name, _, attr = spec.partition(":")
+    if not mod_name or not attr:
+        raise ValueError(f"policy {spec!r} is not valid: use one of {BUILTIN_POLICIES} or 'module:callable'")
+    try:
+        obj: object = importlib.import_module(mod_name)
+    except ImportError as err:
+        raise ValueError(f"policy {spec!r}: cannot import module {mod_name!r} ({err})") from err
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ValueError(f"policy {spec!r}: {mod_name!r} has no attribute {attr!r}") from None
+    if not callable(obj):
+        raise ValueError(f"policy {spec!r}: {attr!r} is not callable")
+    return obj  # type: ignore[return-value]
+
+
+def make_policy(spec: str, config: EnclosingConfig, *, seed: int | None = None) -> Policy:
+    """Build the policy named by ``spec`` for ``config`` (see the module docstring).
+
+    ``seed`` seeds ``random``; the other policies are deterministic and ignore it.
+    Raises ``ValueError`` with the reason when the spec cannot be resolved.
+    """
+    if not isinstance(spec, str) or not spec:
+        raise ValueError(f"policy={spec!r} is invalid: use one of {BUILTIN_POLICIES} or 'module:callable'")
+    if spec == "zero":
+        return ZeroPolicy(config)
+    if spec == "random":
+        return RandomPolicy(config, seed=seed)
+    if spec == "hybrid":
+        try:
+            from .hybrid import HybridPolicy  # lazy: the policy module is heavier than the registry
+        except ImportError as err:
+            raise ValueError(f"policy 'hybrid' is not available: {err}") from err
+        return HybridPolicy(config)
+    if ":" not in spec:
+        raise ValueError(f"policy {spec!r} is unknown: use one of {BUILTIN_POLICIES} or 'module:callable'")
+    policy = _resolve(spec)(config)
+    if not callable(getattr(policy, "act", None)):
+        raise ValueError(f"policy {spec!r} returned {type(policy).__name__}, which has no act(obs) method")
+    return policy  # type: ignore[return-value]
