@@ -1,0 +1,100 @@
+"""Benchmark of the batched evaluation: the hybrid law over many episodes in BatchSim.
+
+Target (issue 4): 1,000 episodes of 60 s at dt = 0.01 (6,000 steps each) with n = 5 in at most
+60 s of wall time on a 2-core machine. Prints episodes/s, agent-steps/s and the share of the time
+spent in the policy (the rest is BatchSim.step — dynamics, sensing, observation, reward — and the
+metric accumulation).
+
+    python benchmarks/bench_eval.py            # the target case
+    python benchmarks/bench_eval.py --quick    # CI smoke run (seconds)
+    python benchmarks/bench_eval.py --profile  # plus the top functions by own time (cProfile)
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import platform
+import pstats
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.evaluation import evaluate, summarize
+from enclosing_env.policies.hybrid import HybridPolicy
+
+TARGET_S = 60.0
+
+
+class TimedPolicy:
+    """Forwards ``act`` and adds up the time spent in it."""
+
+    def __init__(self, inner: HybridPolicy) -> None:
+        self.inner, self.seconds, self.calls = inner, 0.0, 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        out = self.inner.act(obs)
+        self.seconds += time.perf_counter() - t0
+        self.calls += 1
+        return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--max-time", type=float, default=60.0)
+    p.add_argument("--dt", type=float, default=0.01)
+    p.add_argument("--n-agents", type=int, default=5)
+    p.add_argument("--batch-size", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quick", action="store_true", help="smoke run: 50 episodes of 2 s")
+    p.add_argument("--profile", action="store_true", help="print the top functions by own time")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.episodes, args.max_time, args.batch_size = 50, 2.0, 50
+
+    cfg = EnclosingConfig(n_agents=args.n_agents, dt=args.dt, max_time=args.max_time)
+    with warnings.catch_warnings():  # the paper's k1 is 0.17 % over its bound (SPEC §5): known
+        warnings.simplefilter("ignore", UserWarning)
+        policy = TimedPolicy(HybridPolicy(cfg))
+    threads = os.environ.get("OMP_NUM_THREADS", "unset")
+    print(f"bench_eval: hybrid law, n={cfg.n_agents}, dt={cfg.dt:g}, {cfg.episode_time:g} s ({cfg.n_steps} steps), "
+          f"{args.episodes} episodes, batch {args.batch_size}")
+    print(f"  python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs, "
+          f"OMP_NUM_THREADS={threads}")
+    prof = cProfile.Profile() if args.profile else None
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    t0, c0 = time.perf_counter(), time.process_time()
+    if prof is not None:
+        prof.enable()
+    ev = evaluate(policy, cfg, args.episodes, args.seed, batch_size=args.batch_size)
+    if prof is not None:
+        prof.disable()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    agent_steps = args.episodes * cfg.n_steps * cfg.n_agents
+    s = summarize(ev)
+    print(f"  wall {wall:.2f} s: {args.episodes / wall:,.1f} episodes/s, {agent_steps / wall:,.0f} agent-steps/s, "
+          f"{args.episodes * cfg.n_steps / wall:,.0f} env-steps/s")
+    # On a shared machine wall time depends on the others' load: CPU time of this process is the
+    # steadier figure (numpy here is single-threaded, so CPU ≈ wall on an idle machine).
+    print(f"  CPU time {cpu:.2f} s ({args.episodes / cpu:,.1f} episodes/s of CPU); load average at start {load:.2f}")
+    print(f"  policy.act {policy.seconds:.2f} s ({policy.seconds / wall:.0%}), BatchSim.step + metrics "
+          f"{wall - policy.seconds:.2f} s ({1 - policy.seconds / wall:.0%})")
+    print(f"  sanity: success rate {s['success_rate']:.1%} (tol {cfg.tol:g}), median t_conv "
+          f"{s['convergence_time_median']:.3g} s")
+    target_case = (args.episodes, cfg.n_steps, cfg.n_agents) == (1000, 6000, 5)
+    if target_case:
+        print(f"  target: <= {TARGET_S:g} s for this case: {'PASS' if wall <= TARGET_S else 'FAIL'}")
+    if prof is not None:
+        print()
+        pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(20)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,16 @@
+import json
+
+from enclosing_env.cli import main
+
+
+def test_paper_command_writes_figures_and_metrics(tmp_path, capsys):
+    assert main(["paper", "--out", str(tmp_path), "--max-time", "12", "--snapshots", "2", "6"]) == 0
+    for name in ("trajectories", "y_e", "theta_e", "psi_minus", "inputs", "regions"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 5000
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    # Section 5: three robots start in D0, the two others join (all in D0 at 6.33 s)
+    assert 5.0 < m["time_all_in_D0"] < 8.0
+    assert m["saturation_events"] == 0 and m["robots_that_left_D0_after_entering"] == 0
+    assert [seq[0][0] for seq in m["region_sequence"]].count("OUT") == 2
+    assert m["gain_warnings"] and "k1" in m["gain_warnings"][0]
+    assert "time_all_in_S" in capsys.readouterr().out
