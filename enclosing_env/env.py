@@ -12,7 +12,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from .core.config import EnclosingConfig
+from .core.config import EnclosingConfig, safe_repr, validate_states
 from .core.reward import REWARD_COMPONENTS
 from .core.sim import BatchSim, StepResult
 
@@ -136,15 +136,14 @@ class EnclosingParallelEnv(ParallelEnv):
         initial = None
         if options is not None:
             if not isinstance(options, Mapping):
-                raise ValueError(f"options={options!r} is invalid: must be a dict")
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
+                raise ValueError(f"options={safe_repr(options)} is invalid: must be a dict")
+            unknown = sorted(set(options) - set(RESET_OPTIONS), key=repr)  # keys of any type
             if unknown:  # PettingZoo's API test passes foreign options: say so, don't refuse
                 warnings.warn(f"ignoring unknown reset option(s) {unknown}: known are {list(RESET_OPTIONS)}",
                               UserWarning, stacklevel=2)
             initial = options.get("initial_state")
-            if initial is not None and np.asarray(initial).ndim != 2:
-                raise ValueError(f"initial_state has shape {np.asarray(initial).shape}, "
-                                 f"expected {(self.config.n_agents, 3)}")
+            if initial is not None:  # (n, 3) only (BatchSim would also take (B, n, 3)); any input
+                initial = validate_states(initial, self.config.n_agents, "initial_state")
         obs = self._sim.reset(seed=seed, initial_state=initial)[0]
         self.agents = self.possible_agents[:]
         self._last = None
@@ -157,7 +156,7 @@ class EnclosingParallelEnv(ParallelEnv):
         if not self.agents:
             if actions:
                 raise ValueError("the episode is over (all robots truncated): call reset() "
-                                 f"before stepping; got actions for {sorted(actions)}")
+                                 f"before stepping; got actions for {safe_repr(list(actions))}")
             return {}, {}, {}, {}, {}
         res = self._sim.step(self._parse_actions(actions))
         self._last = res
@@ -165,7 +164,7 @@ class EnclosingParallelEnv(ParallelEnv):
         obs = res.obs[0]
         rew = res.reward[0].tolist()
         done = bool(res.truncated[0])
-        observations = {a: obs[i] for i, a in enumerate(agents)}
+        observations = dict(zip(agents, obs))  # iterating rows gives the same views as obs[i]
         rewards = dict(zip(agents, rew))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, done)
@@ -183,6 +182,9 @@ class EnclosingParallelEnv(ParallelEnv):
             missing = [a for a in self.possible_agents if a not in actions]
             unknown = [a for a in actions if a not in self._index]
             raise ValueError(f"actions must name every robot exactly once: missing {missing}, unknown {unknown}")
+        fast = self._stack_actions(actions)
+        if fast is not None:
+            return fast
         out = np.empty((1, len(self.possible_agents), 2))
         for i, agent in enumerate(self.possible_agents):
             a = actions[agent]
@@ -190,15 +192,29 @@ class EnclosingParallelEnv(ParallelEnv):
                 try:
                     a = np.asarray(a)
                 except Exception:  # noqa: BLE001 - anything unreadable is a bad action
-                    raise ValueError(f"action for {agent} is not an array of two numbers: {a!r}") from None
+                    raise ValueError(f"action for {agent} is not an array of two numbers: {safe_repr(a)}") from None
                 if a.dtype.kind not in "fiu":
-                    raise ValueError(f"action for {agent} has dtype {a.dtype} ({a!r}); expected two real numbers (v, omega)")
+                    raise ValueError(f"action for {agent} has dtype {a.dtype} ({safe_repr(a)}); "
+                                     "expected two real numbers (v, omega)")
             if a.shape != (2,):
                 raise ValueError(f"action for {agent} has shape {a.shape}; expected (2,) = (v, omega)")
             if not (math.isfinite(a[0]) and math.isfinite(a[1])):
-                raise ValueError(f"action for {agent} is not finite: {a!r}")
+                raise ValueError(f"action for {agent} is not finite: {safe_repr(a)}")
             out[0, i] = a
         return out
+
+    def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray | None:
+        """(1, n, 2) actions in one call when every action is a real (2,) ndarray and all are
+        finite (what policies and samplers give); None sends the input through the per-robot
+        checks of ``_parse_actions``, which find the culprit and word the error."""
+        vals = [actions[a] for a in self.possible_agents]
+        for v in vals:
+            if type(v) is not np.ndarray or v.dtype.kind not in "fiu" or v.shape != (2,):
+                return None
+        out = np.array(vals, dtype=np.float64)  # the same casts as assigning row by row
+        if not np.isfinite(out).all():
+            return None
+        return out.reshape(1, -1, 2)
 
     def _infos(self, res: StepResult | None) -> dict[str, dict[str, Any]]:
         sim = self._sim
@@ -222,17 +238,15 @@ class EnclosingParallelEnv(ParallelEnv):
             comps = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in ye]
         else:
             clipped = res.clipped[0].tolist()
-            cols = {k: v[0].tolist() for k, v in res.components.items()}
-            comps = [{k: cols[k][i] for k in cols} for i in range(len(ye))]
-        infos = {}
-        for i, a in enumerate(self.possible_agents):
-            infos[a] = {
-                "y_e": ye[i], "theta_e": te[i], "psi_minus": pm[i], "psi_plus": pp[i],
-                "in_range": inr[i], "has_neighbour": hn[i],
-                "reward_components": comps[i],
-                "action_clipped": clipped[i], "clip_count": cc[i], "team": team,
-            }
-        return infos
+            names = list(res.components)
+            comps = [dict(zip(names, row)) for row in zip(*(v[0].tolist() for v in res.components.values()))]
+        return {
+            a: {"y_e": y, "theta_e": th, "psi_minus": p_m, "psi_plus": p_p, "in_range": i_r,
+                "has_neighbour": h_n, "reward_components": comp, "action_clipped": cl, "clip_count": c_c,
+                "team": team}
+            for a, y, th, p_m, p_p, i_r, h_n, comp, cl, c_c
+            in zip(self.possible_agents, ye, te, pm, pp, inr, hn, comps, clipped, cc)
+        }
 
     def state(self) -> np.ndarray:
         """Global state: (n, 3) float64 array of (x, y, θ) in ``possible_agents`` order."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -26,6 +27,17 @@ PAPER_INITIAL_STATE: tuple[tuple[float, float, float], ...] = (
 INIT_MODES = ("in_range", "square", "mixed", "paper", "given")
 ACTION_MODES = ("physical", "normalized")
 OBS_MODES = ("raw", "sincos", "rl")
+
+#: Largest size accepted for scales (R, v̄, ω̄, dt, max_time, square_size, a finite sensing radius,
+#: reward weights) and coordinates (target, start positions). Beyond it, v̄·dt, ω̄·dt, (2R)²,
+#: max_time/dt or a sum of weighted rewards can overflow float64, and distances the float32
+#: observation (max 3.4e38): a "valid" configuration would then produce inf/NaN.
+MAX_MAGNITUDE = 1e12
+#: Smallest R, v̄, ω̄ and dt: (2R)² and v̄·dt must not underflow to 0 (robots drawn at the target,
+#: 0/0 in the progress reward), which happens below ~1e-154; 1e-12 keeps a wide margin.
+MIN_MAGNITUDE = 1e-12
+_SCALES = ("R", "v_max", "omega_max", "dt")            # bounded on both sides
+_SIZES = ("max_time", "square_size")                   # bounded above only
 
 
 @dataclass(frozen=True)
@@ -56,13 +68,15 @@ class RewardWeights:
             if value < 0 or (f.name == "speed_ref" and value == 0):
                 raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be "
                                  + ("> 0" if f.name == "speed_ref" else ">= 0"))
+            if value > MAX_MAGNITUDE:
+                raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be <= {MAX_MAGNITUDE:g}")
 
     @classmethod
     def rl(cls) -> "RewardWeights":
         """Shaping for learners: local spacing (ψ⁻ = ψ⁺, n unknown to robots), fine-scale L1
         terms near the orbit, a soft forward-speed floor and a D0-exit penalty (RL_NOTES.md)."""
         return cls(orbit=1.0, heading=0.5, spacing=0.0, progress=1.0, local_spacing=1.0,
-                   fine_orbit=0.5, fine_heading=0.25, fine_spacing=0.5, speed=0.5, exit=5.0)
+                   fine_orbit=1.0, fine_heading=0.5, fine_spacing=1.0, speed=0.5, exit=30.0)
 
 
 @dataclass(frozen=True)
@@ -90,6 +104,10 @@ class EnclosingConfig:
         reward_weights: weights of the reward components.
         tol, tol_fine: success tolerances of SPEC §7 (rad and m alike).
         initial_state: fixed start (n, 3) used by ``init="paper"`` / ``"given"``.
+
+    Magnitudes: R, v_max, omega_max and dt lie in [MIN_MAGNITUDE, MAX_MAGNITUDE] = [1e-12, 1e12];
+    max_time, square_size, a finite sensing radius, reward weights and coordinates are at most
+    1e12 in size — beyond, some product overflows and a "valid" task would produce inf/NaN.
     """
 
     n_agents: int = 5
@@ -120,6 +138,10 @@ class EnclosingConfig:
             _check_real(name, getattr(self, name))
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: must be > 0")
+            low = MIN_MAGNITUDE if name in _SCALES else 0.0
+            if (name in _SCALES or name in _SIZES) and not low <= getattr(self, name) <= MAX_MAGNITUDE:
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: must be in "
+                                 f"[{low:g}, {MAX_MAGNITUDE:g}] (see MAX_MAGNITUDE)")
             set_(self, name, float(getattr(self, name)))
         if self.r0 >= self.R:
             raise ValueError(f"r0={self.r0!r} is invalid: must be < R={self.R!r}")
@@ -137,6 +159,9 @@ class EnclosingConfig:
                 f"sensing_radius={sr!r} is invalid: must be >= 4R = {4 * self.R!r} (the paper's "
                 "assumption that robots in D0 sense each other and the target), or inf"
             )
+        if math.isfinite(sr) and sr > MAX_MAGNITUDE:
+            raise ValueError(f"sensing_radius={sr!r} is invalid: a finite radius must be <= {MAX_MAGNITUDE:g} "
+                             "(use inf for unlimited sensing)")
         set_(self, "sensing_radius", float(sr))
         try:
             target = tuple(float(c) for c in self.target)
@@ -144,6 +169,8 @@ class EnclosingConfig:
             raise ValueError(f"target={self.target!r} is invalid: must be two finite numbers") from None
         if len(target) != 2 or not all(math.isfinite(c) for c in target):
             raise ValueError(f"target={self.target!r} is invalid: must be two finite numbers")
+        if max(abs(c) for c in target) > MAX_MAGNITUDE:
+            raise ValueError(f"target={self.target!r} is invalid: coordinates must be within ±{MAX_MAGNITUDE:g}")
         set_(self, "target", target)
         for name, allowed in (("init", INIT_MODES), ("action_mode", ACTION_MODES), ("obs_mode", OBS_MODES)):
             if getattr(self, name) not in allowed:
@@ -292,18 +319,42 @@ def validate_states(states: Any, n_agents: int, name: str = "initial_state",
                     batch: int | None = None) -> np.ndarray:
     """Check a start-state array: (n, 3) — or (B, n, 3) when ``batch`` is given — real and finite.
 
-    Returns a float64 copy. Raises ``ValueError`` naming ``name`` and the problem.
+    Returns a float64 copy. Raises ``ValueError`` naming ``name`` and the problem, whatever the
+    input (ragged lists, objects numpy cannot read, complex, strings, dates: all refused).
+    Positions must lie within ±``MAX_MAGNITUDE``; θ may be any finite angle (it is wrapped).
     """
+    unreadable = f"{name} is invalid: cannot be read as a float array ({safe_repr(states)})"
     try:
-        arr = np.array(states, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} is invalid: cannot be read as a float array ({states!r:.80})") from None
-    if np.asarray(states).dtype == np.bool_:
-        raise ValueError(f"{name} is invalid: boolean array, expected (x, y, θ) floats")
+        src = np.asarray(states)
+    except Exception:  # noqa: BLE001 - ragged lists, objects whose __array__ raises: bad values
+        raise ValueError(unreadable) from None
+    if src.dtype.kind not in "fiuO":  # bool, complex, str, datetime, records: not coordinates
+        kind = "boolean array" if src.dtype.kind == "b" else f"dtype {src.dtype}"
+        raise ValueError(f"{name} is invalid: {kind}, expected real (x, y, θ) numbers")
+    if src.dtype.kind == "O" and not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+                                         for v in src.flat):  # numpy would parse "1" or take None as NaN
+        raise ValueError(f"{name} is invalid: an element is not a real number ({safe_repr(states)})")
+    try:
+        arr = np.array(src, dtype=np.float64)
+    except Exception:  # noqa: BLE001 - an object array of non-numbers
+        raise ValueError(unreadable) from None
     want = (n_agents, 3) if batch is None else (batch, n_agents, 3)
     if arr.shape != want:
         raise ValueError(f"{name} has shape {arr.shape}, expected {want} (x, y, θ per robot)")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"{name} is invalid: non-finite value {arr[tuple(bad)]!r} at index {tuple(int(b) for b in bad)}")
+    if np.abs(arr[..., :2]).max(initial=0.0) > MAX_MAGNITUDE:
+        bad = np.argwhere(np.abs(arr[..., :2]) > MAX_MAGNITUDE)[0]
+        raise ValueError(f"{name} is invalid: position {arr[..., :2][tuple(bad)]!r} at index "
+                         f"{tuple(int(b) for b in bad)} is beyond ±{MAX_MAGNITUDE:g} m (see MAX_MAGNITUDE)")
     return arr
+
+
+def safe_repr(value: Any, limit: int = 80) -> str:
+    """``repr`` for error messages: shortened, and never raising (a user object's ``__repr__`` may)."""
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001
+        text = f"<{type(value).__name__} object>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."

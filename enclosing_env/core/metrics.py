@@ -6,9 +6,11 @@ never need their trajectories stored.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from ._fastops import SMALL, row_reduce
 from .reward import effective_psi_minus
 from .sensing import Measurements
 
@@ -29,8 +31,8 @@ class TeamMetrics:
 def spacing_error(m: Measurements, n_agents: int) -> np.ndarray:
     """e_ψ = max over robots in range of |ψ⁻_i − 2π/n|; 2π when no robot is in range."""
     err = np.abs(effective_psi_minus(m) - 2.0 * np.pi / n_agents)
-    worst = np.max(np.where(m.in_range, err, 0.0), axis=-1)
-    return np.where(m.in_range.any(axis=-1), worst, 2.0 * np.pi)
+    worst = row_reduce(np.maximum, np.where(m.in_range, err, 0.0))
+    return np.where(row_reduce(np.logical_or, m.in_range), worst, 2.0 * np.pi)
 
 
 def formation_holds(e_psi: np.ndarray, e_y: np.ndarray, e_theta: np.ndarray,
@@ -42,23 +44,66 @@ def formation_holds(e_psi: np.ndarray, e_y: np.ndarray, e_theta: np.ndarray,
 def min_pairwise_distance(pos: np.ndarray) -> np.ndarray:
     """Minimum distance over pairs of robots, positions (B, n, 2) → (B,). Exact.
 
-    Sweep over robots sorted by x: pairs k places apart in that order are examined for
-    k = 1, 2, … until every such pair is further apart in x than the best distance so far
-    (further offsets can only be further apart). Near O(n log n) for spread-out robots.
+    Small teams (n ≤ 24): every pair at once. Larger ones: sweep over robots sorted by x: pairs k
+    places apart in that order are examined for k = 1, 2, … until every such pair is further
+    apart in x than the best distance so far (further offsets can only be further apart). Near
+    O(n log n) for spread-out robots. Both give the same bits: a pair's distance is
+    hypot(|Δx|, |Δy|) whichever robot comes first (IEEE subtraction is sign-symmetric).
     """
     B, n, _ = pos.shape
-    best = np.full(B, np.inf)
     if n < 2:
-        return best
-    order = np.argsort(pos[..., 0], axis=1)
-    x = np.take_along_axis(pos[..., 0], order, axis=1)
-    y = np.take_along_axis(pos[..., 1], order, axis=1)
+        return np.full(B, np.inf)
+    x, y = pos[..., 0], pos[..., 1]
+    if n <= _ALL_PAIRS_MAX_N:
+        if B * n <= SMALL:
+            i, j = _pairs(n)
+            return np.minimum.reduce(np.hypot(x[:, j] - x[:, i], y[:, j] - y[:, i]), axis=1)
+        # (P, B) blocks of all pairs, robots along rows: contiguous slices instead of gathers,
+        # and reductions over rows (fast) instead of along a short last axis (slow)
+        xt, yt = np.ascontiguousarray(x.T), np.ascontiguousarray(y.T)
+        dx = np.concatenate([xt[k:] - xt[:-k] for k in range(1, n)])
+        dy = np.concatenate([yt[k:] - yt[:-k] for k in range(1, n)])
+        return _min_hypot(dx, dy)
+    best = np.full(B, np.inf)
+    order = np.argsort(x, axis=1) + (np.arange(B) * n)[:, None]
+    x, y = x.take(order), y.take(order)
     for k in range(1, n):  # offsets in sorted order, not robots
         dx = x[:, k:] - x[:, :-k]
-        if not np.any(dx < best[:, None]):
+        if not (dx < best[:, None]).any():
             break
-        best = np.minimum(best, np.hypot(dx, y[:, k:] - y[:, :-k]).min(axis=1))
+        best = np.minimum(best, np.minimum.reduce(np.hypot(dx, y[:, k:] - y[:, :-k]), axis=1))
     return best
+
+
+def _min_hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """``np.minimum.reduce(np.hypot(dx, dy), axis=0)`` for (P, B) arrays, bit for bit, with
+    hypot (slow: ~13 ns) evaluated once per column instead of P times.
+
+    The pair with the smallest hypot has a squared distance dx² + dy² within a few ulps of the
+    smallest one (each is accurate to ~2 ulps), so only pairs within a 1e-12 relative margin of
+    the column minimum are candidates. With one candidate per column (the rule), hypot of that
+    pair is the answer; otherwise (near-equal pairs, or squares that under/overflow) hypot of
+    every pair settles it.
+    """
+    d2 = dx * dx + dy * dy
+    m2 = np.minimum.reduce(d2, axis=0)
+    cand = d2 <= m2 * (1.0 + 1e-12)
+    if not (np.count_nonzero(cand) == m2.size and m2.min() > 1e-280 and m2.max() < 1e280):
+        return np.minimum.reduce(np.hypot(dx, dy), axis=0)
+    # the candidate's (dx, dy) per column: the other entries are +0.0, and x + 0.0 is x (or +0.0
+    # for x = −0.0, which hypot does not see)
+    return np.hypot(np.where(cand, dx, 0.0).sum(axis=0), np.where(cand, dy, 0.0).sum(axis=0))
+
+
+_ALL_PAIRS_MAX_N = 24  # all n(n−1)/2 pairs beat the sweep's per-offset overhead up to about here
+
+
+@lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(n, 1)
+    i.flags.writeable = False
+    j.flags.writeable = False
+    return i, j
 
 
 def close_pairs(pos: np.ndarray, distance: float) -> np.ndarray:
@@ -66,7 +111,7 @@ def close_pairs(pos: np.ndarray, distance: float) -> np.ndarray:
     (B, n(n−1)/2) bool, pairs (i < j) in ``np.triu_indices(n, 1)`` order. O(B·n²); call it
     only for the environments that need it (e.g. where ``min_pairwise_distance < distance``).
     """
-    i, j = np.triu_indices(pos.shape[-2], 1)
+    i, j = _pairs(pos.shape[-2])
     diff = pos[..., i, :] - pos[..., j, :]
     return np.hypot(diff[..., 0], diff[..., 1]) < distance
 
@@ -75,12 +120,13 @@ def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
                  tol_fine: float) -> TeamMetrics:
     """All of SPEC §7's per-instant quantities."""
     e_psi = spacing_error(m, n_agents)
-    e_y = np.max(np.abs(m.y_e), axis=-1)
-    e_th = np.max(np.abs(m.theta_e), axis=-1)
-    allin = m.in_range.all(axis=-1)
-    return TeamMetrics(e_psi, e_y, e_th, allin,
-                       formation_holds(e_psi, e_y, e_th, allin, tol),
-                       formation_holds(e_psi, e_y, e_th, allin, tol_fine),
+    e_y = row_reduce(np.maximum, np.abs(m.y_e))
+    e_th = row_reduce(np.maximum, np.abs(m.theta_e))
+    allin = row_reduce(np.logical_and, m.in_range)
+    # formation_holds for both tolerances from one worst error: all three below tol ⇔ the
+    # largest is (the errors are never NaN).
+    worst = np.maximum(np.maximum(e_psi, e_y), e_th)
+    return TeamMetrics(e_psi, e_y, e_th, allin, allin & (worst < tol), allin & (worst < tol_fine),
                        min_pairwise_distance(pos))
 
 

@@ -32,6 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ._fastops import SMALL
 from .sensing import Measurements
 
 RAW_FIELDS: tuple[str, ...] = (
@@ -45,7 +46,7 @@ SINCOS_FIELDS: tuple[str, ...] = (
 RL_FIELDS: tuple[str, ...] = (
     "y_e_norm", "y_e_fine", "sin_theta_e", "cos_theta_e", "theta_e_fine", "dpsi_norm", "dpsi_fine",
     "far_field", "sin_alpha_target", "cos_alpha_target", "sin_relay_bearing", "cos_relay_bearing",
-    "in_d0",
+    "in_d0", "d0_margin_fine",
 )
 FINE_SCALE = 0.25
 #: The default layout's field names, in index order.
@@ -87,8 +88,8 @@ def layout(obs_mode: str = "raw", sensing_radius: float = np.inf) -> ObsLayout:
         high += [1, 1, 1, 1]
     elif obs_mode == "rl":
         fields = RAW_FIELDS + RL_FIELDS
-        low += [-1] * 7 + [0] + [-1] * 4 + [0]
-        high += [1] * 7 + [inf] + [1] * 4 + [1]
+        low += [-1] * 7 + [0] + [-1] * 4 + [0, -1]
+        high += [1] * 7 + [inf] + [1] * 4 + [1, 1]
     elif obs_mode != "raw":
         raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw', 'sincos' or 'rl'")
     return ObsLayout(fields, tuple(float(v) for v in low), tuple(float(v) for v in high))
@@ -99,18 +100,27 @@ def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0) ->
     B, n = m.d.shape
     extra = {"raw": (), "sincos": SINCOS_FIELDS, "rl": RL_FIELDS}[obs_mode]
     dim = len(RAW_FIELDS) + len(extra)
-    obs = np.zeros((B, n, dim), dtype=np.float32)
+    # Large batches fill a field-major buffer through a (B, n, dim) view, so every field is one
+    # contiguous write, then copy it to the (B, n, dim) layout once; strided writes per field
+    # cost several times more. Small ones write in place (fewer numpy calls).
+    field_major = B * n > SMALL
+    if field_major:
+        obs = np.zeros((dim, B, n), dtype=np.float32).transpose(1, 2, 0)
+    else:
+        obs = np.zeros((B, n, dim), dtype=np.float32)
     sensed = m.target_sensed
     obs[..., 0] = m.in_range
     obs[..., 1] = sensed
-    obs[..., 2] = np.where(sensed, m.d, 0.0)
-    obs[..., 3] = np.where(sensed, m.alpha, 0.0)
+    everyone = sensed.all()  # always with unlimited sensing: no masking needed
+    obs[..., 2] = m.d if everyone else np.where(sensed, m.d, 0.0)
+    obs[..., 3] = m.alpha if everyone else np.where(sensed, m.alpha, 0.0)
     obs[..., 4] = m.sep.has_neighbour
     obs[..., 5] = m.sep.psi_minus
     obs[..., 6] = m.sep.psi_plus
-    obs[..., 7] = m.relay.flag
-    obs[..., 8] = m.relay.dist
-    obs[..., 9] = m.relay.bearing
+    if m.relay.flag.any():  # otherwise the relay entries are 0, as allocated
+        obs[..., 7] = m.relay.flag
+        obs[..., 8] = m.relay.dist
+        obs[..., 9] = m.relay.bearing
     if obs_mode == "sincos":
         obs[..., 10] = np.where(sensed, np.sin(m.alpha), 0.0)
         obs[..., 11] = np.where(sensed, np.cos(m.alpha), 0.0)
@@ -120,7 +130,7 @@ def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0) ->
         rl_features(obs[..., :len(RAW_FIELDS)], R, out=obs[..., len(RAW_FIELDS):])
     # float32 rounding can lift a value just below 2π (or π) onto the bound; keep it inside.
     np.minimum(obs[..., 5:7], np.float32(2 * np.pi), out=obs[..., 5:7])
-    return obs
+    return np.ascontiguousarray(obs) if field_major else obs
 
 
 def rl_features(raw: np.ndarray, R: float, out: np.ndarray | None = None) -> np.ndarray:
@@ -147,6 +157,8 @@ def rl_features(raw: np.ndarray, R: float, out: np.ndarray | None = None) -> np.
         np.where(sensed, np.sin(alpha), 0.0), np.where(sensed, np.cos(alpha), 0.0),
         np.where(relay, np.sin(rb), 0.0), np.where(relay, np.cos(rb), 0.0),
         (sensed & (d <= 2.0 * R)).astype(np.float64),
+        # how far inside D0's edge, finely: the clipped y_e/R saturates exactly at that edge
+        np.where(sensed, np.clip((2.0 * R - d) / FINE_SCALE, -1, 1), -1.0),
     )
     if out is None:
         out = np.empty(raw.shape[:-1] + (len(RL_FIELDS),), dtype=np.float32)

@@ -43,6 +43,8 @@ def effective_psi_minus(m: Measurements) -> np.ndarray:
 def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
                       config: EnclosingConfig) -> dict[str, np.ndarray]:
     """All components, each (B, n), in [−1, 1]."""
+    # Written for few passes, bit for bit equal to the formulas above: −min(x/s, 1) is computed
+    # as max(x/(−s), −1) (negation is exact), −b.astype(float) as where(b, −1.0, −0.0).
     R, n = config.R, config.n_agents
     ay, ath = np.abs(m.y_e), np.abs(m.theta_e)
     inr, has = m.in_range, m.sep.has_neighbour
@@ -50,31 +52,37 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
     if n == 1:
         spacing = np.zeros_like(ay)
     else:
-        err = np.minimum(np.abs(effective_psi_minus(m) - 2.0 * np.pi / n) / np.pi, 1.0)
-        spacing = np.where(inr, -err, -1.0)
+        err = np.maximum(np.abs(effective_psi_minus(m) - 2.0 * np.pi / n) / -np.pi, -1.0)
+        spacing = np.where(inr, err, -1.0)
     adpsi = np.abs(m.sep.psi_minus - m.sep.psi_plus)
-    local = np.where(has, -np.minimum(adpsi / np.pi, 1.0), np.where(inr, 0.0, out_val))
-    fine_sp = np.where(has, -np.minimum(adpsi / FINE, 1.0), np.where(inr, 0.0, out_val))
+    no_neighbour = np.where(inr, 0.0, out_val)
+    local = np.where(has, np.maximum(adpsi / -np.pi, -1.0), no_neighbour)
+    fine_sp = np.where(has, np.maximum(adpsi / -FINE, -1.0), no_neighbour)
     was_out = d_prev > 2.0 * R
+    # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi) for finite x, without its dispatch cost
+    closing = np.minimum(np.maximum((d_prev - m.d) / (config.v_max * config.dt), -1.0), 1.0)
     return {
-        "orbit": -np.minimum(ay / R, 1.0),
-        "heading": -ath / np.pi,
+        "orbit": np.maximum(ay / -R, -1.0),
+        "heading": ath / -np.pi,
         "spacing": spacing,
-        "progress": np.where(was_out, np.clip((d_prev - m.d) / (config.v_max * config.dt), -1.0, 1.0), 0.0),
+        "progress": np.where(was_out, closing, 0.0),
         "local_spacing": local,
-        "fine_orbit": -np.minimum(ay / FINE, 1.0),
-        "fine_heading": -np.minimum(ath / FINE, 1.0),
+        "fine_orbit": np.maximum(ay / -FINE, -1.0),
+        "fine_heading": np.maximum(ath / -FINE, -1.0),
         "fine_spacing": fine_sp,
-        "speed": -np.clip(1.0 - v / config.reward_weights.speed_ref, 0.0, 1.0),
-        "exit": -(~was_out & ~m.in_d0).astype(np.float64),
+        "speed": -np.minimum(np.maximum(1.0 - v / config.reward_weights.speed_ref, 0.0), 1.0),
+        "exit": np.where(was_out | m.in_d0, -0.0, -1.0),
     }
 
 
 def total_reward(components: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
     """Weighted sum of the components (zero weights skipped)."""
-    total = np.zeros_like(components["orbit"])
+    total: np.ndarray | None = None
     for k in REWARD_COMPONENTS:
         w = getattr(weights, k)
         if w:
-            total += w * components[k]
-    return total
+            # w·c is c itself when w = 1 (bit for bit); the first term is added to 0.0 as the
+            # zero-initialised sum did (which turns −0.0 into +0.0).
+            term = components[k] if w == 1.0 else w * components[k]
+            total = term + 0.0 if total is None else np.add(total, term, out=total)
+    return np.zeros_like(components["orbit"]) if total is None else total

@@ -16,9 +16,11 @@ All arrays have a leading batch axis (B, n, …).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from ._fastops import mod_2pi_near, mod_2pi_small, row_count
 from .dynamics import TWO_PI, wrap_angle
 
 
@@ -39,7 +41,8 @@ def target_geometry(state: np.ndarray, target: tuple[float, float]) -> tuple[np.
     d = np.hypot(dx, dy)
     phi = np.arctan2(dy, dx)
     alpha = wrap_angle(np.arctan2(-dy, -dx) - state[..., 2])
-    alpha = np.where(d > 0.0, alpha, 0.0)
+    if not (d > 0.0).all():  # a robot on the target (rare): np.where is costly at large B
+        alpha = np.where(d > 0.0, alpha, 0.0)
     return phi, d, alpha
 
 
@@ -76,7 +79,83 @@ def separation_angles(phi: np.ndarray, in_range: np.ndarray) -> Separation:
     index −1). O(n log n) by sorting the angles, exact under ties: a robot sharing its ray with
     another has ψ⁻ = 0 (that robot is its next-neighbour); its ψ⁺ is the gap back to the nearest
     distinct ray clockwise, or 0 when every robot in range is on its ray.
+
+    Without ties (the usual case) each robot's neighbours are its sorted neighbours, found
+    through its rank in the sorted order; with ties the run-aware ``_separation_general`` is used.
+    Both compute every gap from the same two angles, so their results are identical.
     """
+    B, n = phi.shape
+    ang = _angle_mod_2pi_fast(phi)  # rays as numbers in [0, 2π): −π and π are the same ray
+    offs, pos, sentinel = _sort_helpers(B, n)
+    everyone = n > 1 and bool(in_range.all())
+    # Robots out of range sort last behind distinct sentinels > 2π, so equal neighbours in the
+    # sorted keys are exactly ties between robots in range.
+    key = ang if everyone else np.where(in_range, ang, sentinel)
+    order = np.argsort(key, axis=1, kind="stable")
+    forder = order + offs if B > 1 else order  # flat indices of the sorted elements
+    s = key.take(forder)
+    if n > 1 and (s[:, 1:] == s[:, :-1]).any():
+        return _separation_general(phi, in_range)
+    flat = (lambda idx: idx + offs) if B > 1 else (lambda idx: idx)  # row index → flat index
+    rank = np.empty(B * n, dtype=np.intp)
+    rank[forder.ravel()] = pos
+    rank = rank.reshape(B, n)  # each robot's place in sorted order
+    if everyone:  # all in range (the usual case near the orbit): cyclic neighbours, no masks
+        succ, pred = _cyclic(B, n)
+        at = flat(rank)
+        gap = _wrap_gap(s.take(succ) - s)  # sorted place p: gap to the ray at p + 1
+        return Separation(gap.take(at), gap.take(pred).take(at), in_range.copy(),
+                          order.take(succ).take(at), order.take(pred).take(at))
+    m = row_count(in_range)[:, None]  # robots in range per environment
+    # next-neighbour: the following robot in sorted order (the first after the last in range)
+    nxt = rank + 1
+    nxt = order.take(flat(np.where(nxt < m, nxt, 0)))
+    prv = order.take(flat(np.where(rank >= 1, rank - 1, np.maximum(m, 1) - 1)))
+    gap_next = _wrap_gap(ang.take(flat(nxt)) - ang)
+    # Without ties i is its pre-neighbour's next-neighbour: ψ⁺_i is that robot's gap_next, the
+    # very same difference of the same two angles.
+    gap_prev = gap_next.take(flat(prv))
+    has = in_range & (m >= 2)
+    return Separation(np.where(has, gap_next, 0.0), np.where(has, gap_prev, 0.0), has,
+                      np.where(has, nxt, -1), np.where(has, prv, -1))
+
+
+@lru_cache(maxsize=64)
+def _cyclic(B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices of the next and previous place, cyclically, in each row of (B, n)."""
+    offs = (np.arange(B, dtype=np.intp) * n)[:, None]
+    succ = (np.arange(1, n + 1, dtype=np.intp) % n) + offs
+    pred = (np.arange(-1, n - 1, dtype=np.intp) % n) + offs
+    succ.flags.writeable = False
+    pred.flags.writeable = False
+    return succ, pred
+
+
+@lru_cache(maxsize=64)
+def _sort_helpers(B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row offsets for flat gathers (B, 1), ranks 0..n−1 per row (B·n,), out-of-range keys (n,)."""
+    offs = (np.arange(B, dtype=np.intp) * n)[:, None]
+    pos = np.tile(np.arange(n, dtype=np.intp), B)
+    sentinel = 8.0 + np.arange(n, dtype=np.float64)
+    for a in (offs, pos, sentinel):
+        a.flags.writeable = False
+    return offs, pos, sentinel
+
+
+def _angle_mod_2pi_fast(a: np.ndarray) -> np.ndarray:
+    """``angle_mod_2pi`` bit for bit, via the range-checked fast remainder."""
+    r = mod_2pi_near(a) if a.dtype == np.float64 else np.mod(a, TWO_PI)
+    return np.where(r >= TWO_PI, 0.0, r)
+
+
+def _wrap_gap(a: np.ndarray) -> np.ndarray:
+    """``angle_mod_2pi`` of a difference of two angles in [0, 2π) (so a ∈ (−2π, 2π))."""
+    r = mod_2pi_small(a)
+    return np.where(r >= TWO_PI, 0.0, r)
+
+
+def _separation_general(phi: np.ndarray, in_range: np.ndarray) -> Separation:
+    """``separation_angles`` for any input, ties included: runs of equal angles in sorted order."""
     B, n = phi.shape
     ang = angle_mod_2pi(phi)  # rays as numbers in [0, 2π): −π and π are the same ray
     key = np.where(in_range, ang, np.inf)
@@ -144,9 +223,10 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -
     to the nearest.
     """
     B, n, _ = state.shape
-    zeros = np.zeros((B, n))
-    if np.all(target_sensed):
-        return Relay(np.zeros((B, n), dtype=bool), np.full((B, n), -1), zeros, zeros.copy())
+    if target_sensed.all():  # nobody to relay (always so with unlimited sensing): cheap fills
+        none = np.empty((B, n), dtype=np.int64)
+        none.fill(-1)
+        return Relay(np.zeros((B, n), dtype=bool), none, np.zeros((B, n)), np.zeros((B, n)))
     p = state[..., :2]
     diff = p[:, None, :, :] - p[:, :, None, :]  # (B, i, j, 2): p_j − p_i
     dist = np.hypot(diff[..., 0], diff[..., 1])

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import EnclosingConfig, validate_states
-from .dynamics import saturate, unicycle_step, wrap_angle
+from .config import EnclosingConfig, safe_repr, validate_states
+from .dynamics import saturate_to, unicycle_step, wrap_angle
 from .metrics import TeamMetrics, team_metrics
 from .observation import build_observation, layout
 from .reward import reward_components, total_reward
@@ -59,6 +59,9 @@ class BatchSim:
         self.layout = layout(config.obs_mode, config.sensing_radius)
         self._bound = np.array(config.action_scale or (config.v_max, config.omega_max))
         self._normalized = config.action_mode == "normalized"
+        # saturation box of the incoming actions: [−1, 1]² when normalised, else the bounds
+        self._high = np.array([1.0, 1.0]) if self._normalized else np.array([config.v_max, config.omega_max])
+        self._low = -self._high
         self._root: int | None = None
         self._next_episode = 0
         self.episode_ids = np.zeros(self.B, dtype=np.int64)
@@ -78,9 +81,12 @@ class BatchSim:
         seed = check_seed(seed)
         given = None
         if initial_state is not None:
-            arr = np.asarray(initial_state)
+            try:
+                ndim = np.ndim(initial_state)
+            except Exception:  # noqa: BLE001 - unreadable (ragged, …): validate_states says why
+                ndim = 2
             given = validate_states(initial_state, self.n, "initial_state",
-                                    batch=self.B if arr.ndim == 3 else None)
+                                    batch=self.B if ndim == 3 else None)
         from .scenarios import initial_states  # local: keeps sim importable in isolation
 
         if seed is not None:
@@ -110,15 +116,20 @@ class BatchSim:
     # ------------------------------------------------------------------ step
     def check_actions(self, actions: Any) -> np.ndarray:
         """Validate (B, n, 2) real, finite actions; ValueError names the env and robot."""
-        a = np.asarray(actions)
+        try:
+            a = np.asarray(actions)
+        except Exception:  # noqa: BLE001 - ragged lists, objects whose __array__ raises
+            raise ValueError(f"actions cannot be read as a {(self.B, self.n, 2)} array: "
+                             f"{safe_repr(actions)}") from None
         if a.shape != (self.B, self.n, 2):
             raise ValueError(f"actions have shape {a.shape}, expected {(self.B, self.n, 2)} = (B, n, (v, ω))")
-        if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        # dtype.kind "f" is the common case; the subtype test (slow) settles the rest
+        if a.dtype.kind != "f" and (a.dtype == np.bool_ or not (
+                np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer))):
             raise ValueError(f"actions have dtype {a.dtype}, expected real numbers")
         a = a.astype(np.float64, copy=False)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            b, i, k = (int(v) for v in np.argwhere(bad)[0])
+        if not np.isfinite(a).all():
+            b, i, k = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
             raise ValueError(f"non-finite action {a[b, i, k]!r} for env {b}, robot {i} "
                              f"({'v' if k == 0 else 'omega'}): actions must be finite")
         return a
@@ -129,20 +140,21 @@ class BatchSim:
             raise RuntimeError("call reset() before step()")
         if self.steps >= self.config.n_steps:
             raise RuntimeError("the episode has ended (time limit): call reset()")
-        a = self.check_actions(actions)
+        return self._advance(self.check_actions(actions))
+
+    def _advance(self, a: np.ndarray) -> StepResult:
+        """``step`` after validation: ``a`` is a float64 (B, n, 2) array of finite actions."""
         c = self.config
+        a, clipped = saturate_to(a, self._low, self._high)
         if self._normalized:
-            a, clipped = saturate(a, 1.0, 1.0)
             a = a * self._bound
-        else:
-            a, clipped = saturate(a, c.v_max, c.omega_max)
         d_prev = self.measurements.d
         self.state = unicycle_step(self.state, a, c.dt)
         self.steps += 1
         self.clip_count += clipped
         obs = self._observe()
         comps = reward_components(self.measurements, d_prev, a[..., 0], c)
-        trunc = np.full(self.B, self.steps >= c.n_steps)
+        trunc = (np.ones if self.steps >= c.n_steps else np.zeros)(self.B, dtype=bool)  # np.full is slow
         return StepResult(obs, total_reward(comps, c.reward_weights), comps, clipped, trunc,
                           self.team, self.measurements, a)
 
