@@ -1,0 +1,284 @@
+"""PPO (and any other SB3 algorithm) with one policy shared by all robots, through the project's
+SB3 vector adapter; and the wrapper that turns a trained model back into a ``Policy``.
+
+A run directory holds: ``model.zip``, ``vecnormalize.pkl`` (observation/reward statistics),
+``config.json`` (the exact environment configuration and training arguments),
+``learning_curve.csv`` / ``learning_curve.png``, ``checkpoints/`` and ``best/``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.config import EnclosingConfig, RewardWeights
+
+#: RL-friendly defaults (RL_NOTES.md, checked on this project's env; see baselines/README.md):
+#: control period 0.1 s, 40 s episodes, learner features, shaping reward, actions scaled to
+#: v ∈ [−3, 3] m/s, ω ∈ [−5, 5] rad/s, starts both in D0 and in a 30 m square.
+RL_ENV_DEFAULTS: dict[str, Any] = dict(
+    dt=0.1, max_time=40.0, obs_mode="rl", action_mode="normalized", action_scale=(3.0, 5.0),
+    init="mixed",
+)
+
+#: PPO settings that learned in the prototype study (RL_NOTES.md).
+PPO_DEFAULTS: dict[str, Any] = dict(
+    n_steps=64, batch_size=2048, n_epochs=5, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95,
+    clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
+)
+
+
+def training_config(reward: str = "rl", **overrides: Any) -> EnclosingConfig:
+    """The environment configuration for training: ``RL_ENV_DEFAULTS`` with overrides.
+
+    ``reward``: "rl" (``RewardWeights.rl()``) or "default" (the env's default weights).
+    """
+    if reward not in ("rl", "default"):
+        raise ValueError(f"reward={reward!r} is invalid: must be 'rl' or 'default'")
+    kw = {**RL_ENV_DEFAULTS, **overrides}
+    if "reward_weights" not in kw:
+        kw["reward_weights"] = RewardWeights.rl() if reward == "rl" else RewardWeights()
+    return EnclosingConfig.from_kwargs(**kw)
+
+
+def evaluation_config(train_cfg: EnclosingConfig, **overrides: Any) -> EnclosingConfig:
+    """The configuration in which a learned policy is evaluated: the training one with physical
+    actions (a ``Policy`` returns physical (v, ω)); overrides for init, n_agents, max_time…"""
+    base = dict(action_mode="physical", action_scale=None)
+    if "n_agents" in overrides and train_cfg.init in ("paper", "given"):
+        base["init"] = "in_range"
+    return train_cfg.replace(**{**base, **overrides})
+
+
+# ---------------------------------------------------------------------- the learned Policy
+@dataclass
+class SB3Policy:
+    """A trained SB3 model as a ``Policy``: observations in the training layout (any leading
+    shape) → physical (v, ω). Observations are normalised with the saved VecNormalize
+    statistics exactly as during training; the model's [−1, 1] output is scaled by the training
+    ``action_scale`` (or the bounds). ``deterministic=True`` uses the distribution's mean."""
+
+    model: Any
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    clip_obs: float
+    epsilon: float
+    action_scale: np.ndarray
+    deterministic: bool = True
+
+    @classmethod
+    def from_model(cls, model: Any, vecnormalize: Any | None, config: EnclosingConfig,
+                   deterministic: bool = True) -> SB3Policy:
+        dim = model.observation_space.shape[0]
+        if vecnormalize is not None and vecnormalize.norm_obs:
+            rms = vecnormalize.obs_rms
+            mean, var = np.array(rms.mean, np.float64), np.array(rms.var, np.float64)
+            clip_obs, eps = float(vecnormalize.clip_obs), float(vecnormalize.epsilon)
+        else:
+            mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), math.inf, 0.0
+        scale = np.array(config.action_scale or (config.v_max, config.omega_max), np.float64)
+        return cls(model, mean, var, clip_obs, eps, scale, deterministic)
+
+    @classmethod
+    def load(cls, run_dir: str | Path, model_file: str = "model.zip", deterministic: bool = True,
+             device: str = "cpu") -> SB3Policy:
+        """Load ``model.zip``, ``vecnormalize.pkl`` and ``config.json`` from a run directory."""
+        import pickle
+
+        from stable_baselines3.common.base_class import BaseAlgorithm
+
+        run_dir = Path(run_dir)
+        meta = json.loads((run_dir / "config.json").read_text())
+        algo = _algorithm_class(meta.get("algo", "PPO"))
+        if not issubclass(algo, BaseAlgorithm):
+            raise ValueError(f"{algo} is not an SB3 algorithm")
+        model = algo.load(run_dir / model_file, device=device)
+        vn = None
+        vn_path = run_dir / "vecnormalize.pkl"
+        if vn_path.exists():
+            with open(vn_path, "rb") as fh:
+                vn = pickle.load(fh)
+        cfg = EnclosingConfig.from_dict(meta["env"])
+        pol = cls.from_model(model, vn, cfg, deterministic)
+        pol.train_config = cfg  # type: ignore[attr-defined]
+        return pol
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        z = (np.asarray(obs, np.float64) - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        flat = obs.reshape(-1, obs.shape[-1])
+        a, _ = self.model.predict(self.normalize(flat), deterministic=self.deterministic)
+        phys = np.clip(np.asarray(a, np.float64), -1.0, 1.0) * self.action_scale
+        return phys.reshape(obs.shape[:-1] + (2,))
+
+
+def _algorithm_class(name: str) -> Any:
+    import stable_baselines3 as sb3
+
+    try:
+        return getattr(sb3, name)
+    except AttributeError:
+        raise ValueError(f"algo={name!r} is not an SB3 algorithm (e.g. PPO, SAC, TD3, A2C)") from None
+
+
+# ---------------------------------------------------------------------- callbacks
+def _callbacks(run_dir: Path, eval_cfg: EnclosingConfig, eval_episodes: int, eval_seed: int,
+               eval_freq: int, checkpoint_freq: int, total: int, progress: bool, slots: int) -> list[Any]:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from ..evaluation import evaluate, summarize
+
+    class LearningCurve(BaseCallback):
+        """Every ``eval_freq`` steps: run the project's evaluation on a fixed seed (same starts
+        every time), log success and convergence time, keep the best model by success."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rows: list[dict[str, float]] = []
+            self.best = (-1.0, -1.0, -math.inf)
+            self.t0 = time.perf_counter()
+            self.next_eval = 0
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _evaluate(self) -> None:
+            vn = self.model.get_vec_normalize_env()
+            pol = SB3Policy.from_model(self.model, vn, self.training_env_config)
+            ev = evaluate(pol, eval_cfg, eval_episodes, seed=eval_seed, batch_size=eval_episodes)
+            s = summarize(ev.columns)
+            buf = self.model.ep_info_buffer
+            row = {
+                "timesteps": int(self.num_timesteps),
+                "wall_s": round(time.perf_counter() - self.t0, 2),
+                "ep_rew_mean": float(np.mean([e["r"] for e in buf])) if buf else float("nan"),
+                "success": s["success_rate"], "success_fine": s["success_rate_fine"],
+                "median_convergence_time": s["convergence_time_median"],
+                "median_convergence_time_fine": s["convergence_time_median_fine"],
+                "final_spacing_error": s["final_spacing_error_mean"],
+                "d0_exit_rate": s["d0_exit_rate"],
+            }
+            self.rows.append(row)
+            for k, v in row.items():
+                self.logger.record(f"eval/{k}", v)
+            self._write()
+            # best = highest fine success, then coarse success, then fastest convergence
+            conv = row["median_convergence_time_fine"]
+            key = (row["success_fine"], row["success"], -(conv if conv == conv else math.inf))
+            if key > self.best:
+                self.best = key
+                (run_dir / "best").mkdir(exist_ok=True)
+                self.model.save(run_dir / "best" / "model.zip")
+                if vn is not None:
+                    vn.save(str(run_dir / "best" / "vecnormalize.pkl"))
+
+        def _write(self) -> None:
+            with open(run_dir / "learning_curve.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(self.rows[0]))
+                w.writeheader()
+                w.writerows(self.rows)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval = self.num_timesteps + eval_freq
+                self._evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate()
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, unit="step", unit_scale=True, desc="PPO", smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            self.bar.n = min(self.num_timesteps, total)
+            self.bar.refresh() if self.n_calls % 50 == 0 else None
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.n = min(self.num_timesteps, total)
+            self.bar.close()
+
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    cbs: list[Any] = [LearningCurve()]
+    if checkpoint_freq > 0:
+        # SB3 counts a checkpoint period in vector steps (one per ``slots`` agent-steps)
+        cbs.append(CheckpointCallback(save_freq=max(1, checkpoint_freq // slots), save_path=str(run_dir / "checkpoints"),
+                                      name_prefix="model", save_vecnormalize=True))
+    if progress:
+        cbs.append(Progress())
+    return cbs
+
+
+# ---------------------------------------------------------------------- training
+def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int, n_envs: int = 32,
+          seed: int = 0, algo: str = "PPO", algo_kwargs: dict[str, Any] | None = None,
+          eval_episodes: int = 100, eval_seed: int = 10_000, eval_freq: int = 500_000,
+          eval_max_time: float = 60.0, checkpoint_freq: int = 2_000_000, tensorboard: str | None = None,
+          progress: bool = True, torch_threads: int = 1, net_arch: tuple[int, ...] = (64, 64),
+          log_std_init: float = -0.5, lr_schedule: str = "linear") -> Path:
+    """Train an SB3 algorithm with parameter sharing; returns the run directory.
+
+    ``total_timesteps`` counts agent-steps (one per robot per environment step), as SB3 counts
+    slots. Evaluation during training uses seed ``eval_seed`` (disjoint from test seeds).
+    """
+    import torch
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from ..vector import EnclosingVecEnv
+
+    torch.set_num_threads(torch_threads)
+    run_dir = Path(out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    algo_cls = _algorithm_class(algo)
+    kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
+    kwargs.update(algo_kwargs or {})
+    lr = float(kwargs.pop("learning_rate", 3e-4))
+    kwargs["learning_rate"] = (lambda p: lr * p) if lr_schedule == "linear" else lr
+    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch)}
+    if algo in ("PPO", "A2C"):
+        policy_kwargs.update(activation_fn=torch.nn.Tanh, log_std_init=log_std_init)
+    meta = {
+        "algo": algo, "env": config.to_dict(), "total_timesteps": total_timesteps, "n_envs": n_envs,
+        "seed": seed, "algo_kwargs": {**kwargs, "learning_rate": lr, "lr_schedule": lr_schedule},
+        "net_arch": list(net_arch), "log_std_init": log_std_init, "eval_seed": eval_seed,
+        "eval_episodes": eval_episodes, "eval_max_time": eval_max_time,
+    }
+    (run_dir / "config.json").write_text(json.dumps(meta, indent=2, default=str))
+
+    venv = EnclosingVecEnv(config, num_envs=n_envs, seed=seed)
+    venv = VecMonitor(venv)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=kwargs.get("gamma", 0.99))
+    model = algo_cls("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
+                     tensorboard_log=tensorboard, **kwargs)
+    eval_cfg = evaluation_config(config, init="in_range", max_time=eval_max_time)
+    cbs = _callbacks(run_dir, eval_cfg, eval_episodes, eval_seed, eval_freq, checkpoint_freq,
+                     total_timesteps, progress, venv.num_envs)
+    cbs[0].training_env_config = config
+    model.learn(total_timesteps=total_timesteps, callback=cbs, tb_log_name=run_dir.name)
+    model.save(run_dir / "model.zip")
+    venv.save(str(run_dir / "vecnormalize.pkl"))
+    plot_learning_curve(run_dir / "learning_curve.csv", run_dir / "learning_curve.png")
+    venv.close()
+    return run_dir
+
+
+def plot_learning_curve(csv_path: str | Path, png_path: str | Path, title: str | None = None) -> Path:
+    """Success (tol 0.05 and 0.01) and median convergence time against agent-steps."""
+    from ..render.stats import plot_learning_curves
+
+    return plot_learning_curves({title or Path(csv_path).parent.name: csv_path}, png_path)
