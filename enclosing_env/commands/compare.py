@@ -1,0 +1,174 @@
+"""``enclosing-env compare``: a trained SB3 policy against the paper's hybrid law, same starts.
+
+Both are judged by ``evaluation.evaluate`` on the same (config, seed) — so on exactly the same
+initial states — at the learned policy's control period; the hybrid law also at its native
+dt = 0.01 s (starts do not depend on dt). The learned policy is also tested at other team sizes.
+Writes ``comparison.md``, ``comparison.csv``, ``summary.json`` and figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HELP = "compare a trained SB3 policy with the hybrid law on the same starts (table + figures)"
+
+#: Columns of the comparison table: (header, summary key, format).
+TABLE: tuple[tuple[str, str, str], ...] = (
+    ("success 0.05", "success_rate", "{:.1%}"),
+    ("success 0.01", "success_rate_fine", "{:.1%}"),
+    ("median conv. 0.05 (s)", "convergence_time_median", "{:.2f}"),
+    ("p95 conv. 0.05 (s)", "convergence_time_p95", "{:.2f}"),
+    ("median conv. 0.01 (s)", "convergence_time_median_fine", "{:.2f}"),
+    ("p95 conv. 0.01 (s)", "convergence_time_p95_fine", "{:.2f}"),
+    ("final spacing err. (rad)", "final_spacing_error_mean", "{:.2e}"),
+    ("min distance (m)", "min_distance_min", "{:.3f}"),
+    ("episodes with a pair < near (m)", "near_collision_rate", "{:.1%}"),
+    ("control effort", "control_effort_mean", "{:.0f}"),
+    ("episodes with a D0 exit", "d0_exit_rate", "{:.1%}"),
+    ("episodes with a Z0 entry", "z0_entry_rate", "{:.1%}"),
+)
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="baselines/models/ppo_n5", help="run directory of a trained SB3 policy")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed (starts); keep it disjoint from training")
+    p.add_argument("--max-time", type=float, default=60.0)
+    p.add_argument("--hybrid-dt", type=float, default=0.01, help="the hybrid law's native control period")
+    p.add_argument("--sizes", type=int, nargs="*", default=[3, 8, 12], help="other team sizes for the learned policy")
+    p.add_argument("--near", type=float, default=0.05, help="near-collision distance (m)")
+    p.add_argument("--curves", nargs="*", default=None,
+                   help="learning_curve.csv files to plot (default: the model's own)")
+    p.add_argument("--batch-size", type=int, default=200)
+    p.add_argument("--out", default="runs/compare")
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return spec.format(value)
+
+
+def comparison_rows(learned: Any, train_cfg: Any, *, episodes: int, seed: int, max_time: float,
+                    hybrid_dt: float, sizes: list[int], near: float, batch_size: int,
+                    progress: bool = True) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Evaluate every (policy, starts, n, dt) case; returns table rows and spacing-error bands."""
+    from ..evaluation import evaluate, summarize
+    from ..policies.hybrid import HybridPolicy
+    from ..training.sb3 import evaluation_config
+
+    rows: list[dict[str, Any]] = []
+    bands: dict[str, Any] = {}
+
+    def case(name: str, policy: Any, cfg: Any, starts: str, band: bool = False) -> None:
+        ev = evaluate(policy, cfg, episodes, seed=seed, batch_size=batch_size, near_distance=near,
+                      record_spacing=band, spacing_stride=max(1, int(round(0.1 / cfg.dt))),
+                      progress=progress, progress_desc=f"{name} {starts} n={cfg.n_agents} dt={cfg.dt:g}")
+        s = summarize(ev.columns)
+        rows.append({"policy": name, "starts": starts, "n": cfg.n_agents, "dt": cfg.dt,
+                     "near_distance": near, **s})
+        if band:
+            bands[f"{name} (dt {cfg.dt:g} s)"] = ev.spacing_quantiles()
+
+    def hybrid(cfg: Any) -> Any:
+        with warnings.catch_warnings():  # the paper's k1 is 0.17 % over δv̄/R (SPEC §5)
+            warnings.simplefilter("ignore", UserWarning)
+            return HybridPolicy(cfg)
+
+    for starts in ("in_range", "square"):
+        cfg = evaluation_config(train_cfg, init=starts, max_time=max_time)
+        main = starts == "in_range"
+        case("learned", learned, cfg, starts, band=main)
+        case("hybrid", hybrid(cfg), cfg, starts, band=main)
+        if hybrid_dt and hybrid_dt != cfg.dt:
+            c2 = cfg.replace(dt=hybrid_dt)
+            case("hybrid", hybrid(c2), c2, starts, band=main)
+    for n in sizes:
+        cfg = evaluation_config(train_cfg, init="in_range", max_time=max_time, n_agents=n)
+        case("learned", learned, cfg, "in_range")
+        case("hybrid", hybrid(cfg), cfg, "in_range")
+    return rows, bands
+
+
+def write_table(rows: list[dict[str, Any]], out: Path) -> str:
+    head = ["policy", "starts", "n", "dt (s)"] + [h for h, _, _ in TABLE]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["policy"], r["starts"], str(r["n"]), f"{r['dt']:g}"]
+        cells += [_fmt(r.get(k), f) for _, k, f in TABLE]
+        lines.append("| " + " | ".join(cells) + " |")
+    md = "\n".join(lines) + "\n"
+    (out / "comparison.md").write_text(md)
+    keys = ["policy", "starts", "n", "dt", "near_distance"] + [k for _, k, _ in TABLE]
+    with open(out / "comparison.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    return md
+
+
+def side_by_side(learned: Any, train_cfg: Any, seed: int, max_time: float, path: Path) -> dict[str, float]:
+    """Trajectories of both policies from one shared start (episode 0 of the seed); returns
+    each one's mean forward speed over the last 5 s (the formation's orbit speed)."""
+    from ..core.scenarios import initial_states
+    from ..policies.hybrid import HybridPolicy
+    from ..render.plots import new_figure, plot_trajectories, save_figure, trajectory_limits
+    from ..render.recording import record_rollout
+    from ..training.sb3 import evaluation_config
+
+    cfg = evaluation_config(train_cfg, init="in_range", max_time=max_time)
+    start = initial_states(cfg, seed, [0])[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        hyb = HybridPolicy(cfg)
+    ros = {"learned": record_rollout(learned, cfg, initial_state=start, regions=False),
+           "hybrid law": record_rollout(hyb, cfg, initial_state=start, regions=False)}
+    fig, axs = new_figure(1, 2, figsize=(9.0, 4.4))
+    lim = trajectory_limits(np.concatenate([r.states for r in ros.values()]), cfg)
+    speeds = {}
+    for ax, (name, ro) in zip(np.atleast_1d(axs), ros.items()):
+        t_show = min(20.0, float(ro.times[-1]))
+        plot_trajectories(ro.states, times=ro.times, t=t_show, config=cfg, ax=ax, limits=lim,
+                          legend=name == "learned", title=f"{name}, dt = {cfg.dt:g} s, t = {t_show:g} s")
+        tail = ro.times >= ro.times[-1] - 5.0
+        speeds[name] = float(np.mean(ro.actions[tail, :, 0]))
+    save_figure(fig, path, dpi=130)
+    return speeds
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..render.stats import plot_learning_curves, plot_spacing_bands
+    from ..training.sb3 import SB3Policy
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model_dir = Path(args.model)
+    if not (model_dir / "model.zip").exists():
+        raise SystemExit(f"--model {model_dir}: no model.zip there (train one with `enclosing-env train`)")
+    learned = SB3Policy.load(model_dir)
+    train_cfg = learned.train_config
+    rows, bands = comparison_rows(learned, train_cfg, episodes=args.episodes, seed=args.seed,
+                                  max_time=args.max_time, hybrid_dt=args.hybrid_dt, sizes=args.sizes,
+                                  near=args.near, batch_size=args.batch_size)
+    md = write_table(rows, out)
+    speeds = side_by_side(learned, train_cfg, args.seed, args.max_time, out / "trajectories_side_by_side.png")
+    plot_spacing_bands(bands, out / "spacing_error.png", tol=train_cfg.tol_fine)
+    curves = args.curves or ([str(model_dir / "learning_curve.csv")] if (model_dir / "learning_curve.csv").exists() else [])
+    if curves:
+        plot_learning_curves({Path(c).parent.name: c for c in curves}, out / "learning_curve.png")
+    summary = {"model": str(model_dir), "seed": args.seed, "episodes": args.episodes,
+               "orbit_speed_last_5s": speeds, "rows": rows}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=lambda x: None))
+    print(md)
+    print("mean forward speed over the last 5 s (shared start):",
+          ", ".join(f"{k} {v:.2f} m/s" for k, v in speeds.items()))
+    print(f"wrote comparison.md, comparison.csv, summary.json and figures to {out}/")
+    return 0

@@ -1,0 +1,71 @@
+"""Training end to end (small): PPO through the adapter, save, load as a Policy, evaluate, compare."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from enclosing_env.cli import main  # noqa: E402
+from enclosing_env.evaluation import evaluate  # noqa: E402
+from enclosing_env.training.sb3 import SB3Policy, evaluation_config, train, training_config  # noqa: E402
+
+MODEL = Path(__file__).resolve().parents[1] / "baselines" / "models" / "ppo_n5"
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    cfg = training_config(max_time=4.0, n_agents=3)
+    return train(cfg, tmp_path_factory.mktemp("ppo"), total_timesteps=3000, n_envs=4, seed=1,
+                 algo_kwargs={"n_steps": 32, "batch_size": 128, "n_epochs": 1}, eval_episodes=4,
+                 eval_freq=1500, checkpoint_freq=1500, progress=False)
+
+
+def test_run_directory_contents(run_dir):
+    for name in ("model.zip", "vecnormalize.pkl", "config.json", "learning_curve.csv", "learning_curve.png"):
+        assert (run_dir / name).exists(), name
+    assert any((run_dir / "checkpoints").iterdir())
+    assert (run_dir / "best" / "model.zip").exists()
+
+
+def test_loaded_policy_matches_the_model(run_dir):
+    pol = SB3Policy.load(run_dir)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(7, pol.model.observation_space.shape[0])).astype(np.float32)
+    expected, _ = pol.model.predict(pol.normalize(obs), deterministic=True)
+    np.testing.assert_allclose(pol.act(obs), np.clip(expected, -1, 1) * pol.action_scale)
+    assert pol.act(obs[None, :3]).shape == (1, 3, 2)  # any leading shape
+    np.testing.assert_array_equal(pol.act(obs), pol.act(obs))
+
+
+def test_evaluate_and_compare_end_to_end(run_dir, tmp_path):
+    pol = SB3Policy.load(run_dir)
+    cfg = evaluation_config(pol.train_config, init="in_range", max_time=3.0)
+    ev = evaluate(pol, cfg, episodes=4, seed=0, batch_size=4)
+    assert len(ev) == 4
+    out = tmp_path / "cmp"
+    assert main(["compare", "--model", str(run_dir), "--episodes", "3", "--max-time", "2", "--sizes", "4",
+                 "--hybrid-dt", "0.05", "--out", str(out)]) == 0
+    md = (out / "comparison.md").read_text()
+    assert md.count("| learned |") == 3 and md.count("| hybrid |") == 5
+    for name in ("comparison.csv", "summary.json", "spacing_error.png", "trajectories_side_by_side.png",
+                 "learning_curve.png"):
+        assert (out / name).exists(), name
+
+
+def test_sac_trains_through_the_adapter(tmp_path):
+    cfg = training_config(max_time=2.0, n_agents=2)
+    run = train(cfg, tmp_path / "sac", total_timesteps=400, n_envs=2, seed=0, algo="SAC",
+                algo_kwargs={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000},
+                eval_episodes=2, eval_freq=10_000, checkpoint_freq=0, progress=False)
+    pol = SB3Policy.load(run)
+    assert pol.act(np.zeros((2, pol.model.observation_space.shape[0]), np.float32)).shape == (2, 2)
+
+
+@pytest.mark.skipif(not (MODEL / "model.zip").exists(), reason="no committed model yet")
+def test_committed_model_loads_and_acts():
+    pol = SB3Policy.load(MODEL)
+    cfg = evaluation_config(pol.train_config, init="in_range", max_time=5.0)
+    ev = evaluate(pol, cfg, episodes=2, seed=0, batch_size=2)
+    assert len(ev) == 2 and np.isfinite(ev.columns["final_spacing_error"]).all()
