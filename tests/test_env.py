@@ -136,9 +136,11 @@ def test_infos_have_documented_keys():
     comps = info["robot_0"]["reward_components"]
     assert set(comps) == set(REWARD_COMPONENTS)
     w = e.config.reward_weights
-    total = w.orbit * comps["orbit"] + w.heading * comps["heading"] + w.spacing * comps["spacing"] + w.progress * comps["progress"]
+    total = (w.orbit * comps["orbit"] + w.heading * comps["heading"] + w.spacing * comps["spacing"]
+             + w.progress * comps["progress"])
     assert rew["robot_0"] == pytest.approx(total)  # default weights: the four documented terms
-    assert {"spacing_error", "y_error", "theta_error", "formation_holds", "min_distance"} <= set(info["robot_0"]["team"])
+    team_keys = {"spacing_error", "y_error", "theta_error", "formation_holds", "min_distance"}
+    assert team_keys <= set(info["robot_0"]["team"])
 
 
 def test_formation_reward_is_maximal_on_the_orbit():

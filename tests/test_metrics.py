@@ -1,8 +1,13 @@
 import numpy as np
 import pytest
 
-from enclosing_env.core.metrics import (ConvergenceTracker, convergence_time, formation_holds,
-                                        min_pairwise_distance, spacing_error)
+from enclosing_env.core.metrics import (
+    ConvergenceTracker,
+    convergence_time,
+    formation_holds,
+    min_pairwise_distance,
+    spacing_error,
+)
 from enclosing_env.core.sensing import sense
 
 

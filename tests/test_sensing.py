@@ -4,8 +4,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from enclosing_env.core.sensing import (angle_mod_2pi, orbit_errors, range_flags, relay, sense,
-                                        separation_angles, target_geometry)
+from enclosing_env.core.sensing import (
+    angle_mod_2pi,
+    orbit_errors,
+    range_flags,
+    relay,
+    sense,
+    separation_angles,
+    target_geometry,
+)
 
 TWO_PI = 2 * np.pi
 

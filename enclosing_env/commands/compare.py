@@ -161,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
     md = write_table(rows, out)
     speeds = side_by_side(learned, train_cfg, args.seed, args.max_time, out / "trajectories_side_by_side.png")
     plot_spacing_bands(bands, out / "spacing_error.png", tol=train_cfg.tol_fine)
-    curves = args.curves or ([str(model_dir / "learning_curve.csv")] if (model_dir / "learning_curve.csv").exists() else [])
+    own = model_dir / "learning_curve.csv"
+    curves = args.curves or ([str(own)] if own.exists() else [])
     if curves:
         plot_learning_curves({Path(c).parent.name: c for c in curves}, out / "learning_curve.png")
     summary = {"model": str(model_dir), "seed": args.seed, "episodes": args.episodes,

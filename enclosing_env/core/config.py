@@ -10,8 +10,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class RewardWeights:
                 raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be <= {MAX_MAGNITUDE:g}")
 
     @classmethod
-    def rl(cls) -> "RewardWeights":
+    def rl(cls) -> RewardWeights:
         """Shaping for learners: local spacing (ψ⁻ = ψ⁺, n unknown to robots), fine-scale L1
         terms near the orbit, a soft forward-speed floor and a D0-exit penalty (RL_NOTES.md)."""
         return cls(orbit=1.0, heading=0.5, spacing=0.0, progress=1.0, local_spacing=1.0,
@@ -220,7 +221,7 @@ class EnclosingConfig:
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
-    def preset(cls, name: str, **overrides: Any) -> "EnclosingConfig":
+    def preset(cls, name: str, **overrides: Any) -> EnclosingConfig:
         """A named preset ("default" or "paper"), with field overrides."""
         if name not in PRESETS:
             raise ValueError(f"preset={name!r} does not exist: choose one of {sorted(PRESETS)}")
@@ -234,8 +235,8 @@ class EnclosingConfig:
         return _build(cls, base)
 
     @classmethod
-    def from_kwargs(cls, config: "EnclosingConfig | Mapping[str, Any] | None" = None,
-                    preset: str | None = None, **kwargs: Any) -> "EnclosingConfig":
+    def from_kwargs(cls, config: EnclosingConfig | Mapping[str, Any] | None = None,
+                    preset: str | None = None, **kwargs: Any) -> EnclosingConfig:
         """Build from ``config=`` (instance or dict), ``preset=`` and field keyword arguments.
 
         ``max_cycles`` wins over ``max_time``. Unknown keys raise ``ValueError``.
@@ -252,7 +253,7 @@ class EnclosingConfig:
             return cls.preset(preset, **kwargs)
         return _build(cls, kwargs)
 
-    def replace(self, **changes: Any) -> "EnclosingConfig":
+    def replace(self, **changes: Any) -> EnclosingConfig:
         """A copy with some fields changed (validated)."""
         base = self.to_dict()
         if "max_time" in changes and "max_cycles" not in changes:
@@ -277,7 +278,7 @@ class EnclosingConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "EnclosingConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> EnclosingConfig:
         return _build(cls, dict(data))
 
 
@@ -343,7 +344,8 @@ def validate_states(states: Any, n_agents: int, name: str = "initial_state",
         raise ValueError(f"{name} has shape {arr.shape}, expected {want} (x, y, θ per robot)")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name} is invalid: non-finite value {arr[tuple(bad)]!r} at index {tuple(int(b) for b in bad)}")
+        where = tuple(int(b) for b in bad)
+        raise ValueError(f"{name} is invalid: non-finite value {arr[tuple(bad)]!r} at index {where}")
     if np.abs(arr[..., :2]).max(initial=0.0) > MAX_MAGNITUDE:
         bad = np.argwhere(np.abs(arr[..., :2]) > MAX_MAGNITUDE)[0]
         raise ValueError(f"{name} is invalid: position {arr[..., :2][tuple(bad)]!r} at index "

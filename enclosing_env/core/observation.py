@@ -28,7 +28,7 @@ Use ``layout(obs_mode)[name]`` rather than bare numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -75,7 +75,7 @@ class ObsLayout:
         return [(i, f, lo, hi) for i, (f, lo, hi) in enumerate(zip(self.fields, self.low, self.high))]
 
 
-@lru_cache(maxsize=None)
+@cache
 def layout(obs_mode: str = "raw", sensing_radius: float = np.inf) -> ObsLayout:
     """The layout for an observation mode (bounds depend on the sensing radius)."""
     pi, inf = float(np.pi), float(np.inf)

@@ -15,7 +15,7 @@ the batch size, on other episodes, or on the policy being evaluated.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

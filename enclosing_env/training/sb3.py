@@ -217,7 +217,8 @@ def _callbacks(run_dir: Path, eval_cfg: EnclosingConfig, eval_episodes: int, eva
     cbs: list[Any] = [LearningCurve()]
     if checkpoint_freq > 0:
         # SB3 counts a checkpoint period in vector steps (one per ``slots`` agent-steps)
-        cbs.append(CheckpointCallback(save_freq=max(1, checkpoint_freq // slots), save_path=str(run_dir / "checkpoints"),
+        cbs.append(CheckpointCallback(save_freq=max(1, checkpoint_freq // slots),
+                                      save_path=str(run_dir / "checkpoints"),
                                       name_prefix="model", save_vecnormalize=True))
     if progress:
         cbs.append(Progress())
