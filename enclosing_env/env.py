@@ -13,10 +13,22 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .core.config import EnclosingConfig, safe_repr, validate_states
+from .core.observation import layout
 from .core.reward import REWARD_COMPONENTS
 from .core.sim import BatchSim, StepResult
 
 RESET_OPTIONS = ("initial_state",)
+
+
+def robot_spaces(config: EnclosingConfig) -> tuple[spaces.Box, spaces.Box]:
+    """One robot's observation and action spaces (float32), from the config: the observation
+    layout's bounds, and the physical box [−v̄, v̄] × [−ω̄, ω̄] or [−1, 1]² when normalised."""
+    lay = layout(config.obs_mode, config.sensing_radius)
+    obs_space = spaces.Box(np.array(lay.low, np.float32), np.array(lay.high, np.float32), dtype=np.float32)
+    if config.action_mode == "normalized":
+        return obs_space, spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    bound = np.array([config.v_max, config.omega_max], np.float32)
+    return obs_space, spaces.Box(-bound, bound, dtype=np.float32)
 
 
 class EnclosingParallelEnv(ParallelEnv):
@@ -103,13 +115,7 @@ class EnclosingParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._sim = BatchSim(c, batch_size=1)
-        lay = self._sim.layout
-        obs_space = spaces.Box(np.array(lay.low, np.float32), np.array(lay.high, np.float32), dtype=np.float32)
-        if c.action_mode == "normalized":
-            act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        else:
-            act_space = spaces.Box(np.array([-c.v_max, -c.omega_max], np.float32),
-                                   np.array([c.v_max, c.omega_max], np.float32), dtype=np.float32)
+        obs_space, act_space = robot_spaces(c)
         # One object per robot, returned on every call (PettingZoo expects identity).
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}

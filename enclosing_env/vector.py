@@ -41,11 +41,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from .core.config import EnclosingConfig
 from .core.sim import BatchSim, StepResult, check_seed
+from .env import robot_spaces
 
 RENDER_MODES = ("human", "rgb_array")
 RESET_OPTIONS = ("initial_state",)
@@ -109,14 +109,8 @@ class EnclosingVecEnv(VecEnv):
         self.render_mode = render_mode
         self.render_env = 0
         c = self.config
-        lay = self.sim.layout
-        self.obs_dim = lay.dim
-        obs_space = spaces.Box(np.array(lay.low, np.float32), np.array(lay.high, np.float32), dtype=np.float32)
-        if c.action_mode == "normalized":
-            act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        else:
-            act_space = spaces.Box(np.array([-c.v_max, -c.omega_max], np.float32),
-                                   np.array([c.v_max, c.omega_max], np.float32), dtype=np.float32)
+        self.obs_dim = self.sim.layout.dim
+        obs_space, act_space = robot_spaces(c)
         super().__init__(self.batch_size * self.n_agents, obs_space, act_space)
         self.metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
         self._actions: np.ndarray | None = None
