@@ -550,7 +550,9 @@ def test_theorems_3_4_3_5_grid_over_S0() -> None:
 #: Each cell of S0 \\ S as a box (SPEC §3) from which S itself is filtered out.
 _Y, _TH = (-R + R0, R), (-math.pi, math.pi)
 CELL_BOXES = {
-    Region.S1: (st.floats(*_Y), st.floats(A - EPS, math.pi, exclude_max=True)),
+    # θ_e within float32 resolution (2.4e-7 rad) of π is the heading −π, i.e. S2, once it passes
+    # through the float32 observation: keep the sampled S1 points clear of that wrap.
+    Region.S1: (st.floats(*_Y), st.floats(A - EPS, math.pi - 1e-6)),
     Region.S2: (st.floats(*_Y), st.floats(-math.pi, -A + EPS)),
     Region.S3: (st.floats(0.0, R, exclude_min=True), st.floats(-A + EPS, A - EPS, exclude_min=True, exclude_max=True)),
     Region.S4: (st.floats(-R + R0, 0.0, exclude_max=True),
