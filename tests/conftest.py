@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-# Bounded example counts keep the suite within minutes on two cores; CI uses the same profile.
-settings.register_profile("ci", max_examples=60, deadline=None)
+# Bounded example counts keep the suite within minutes on two cores. The default profile is
+# derandomised, so CI replays the same examples on every run (a failure is reproducible, never
+# flaky); HYPOTHESIS_PROFILE=explore draws fresh examples, for hunting bugs locally.
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True)
+settings.register_profile("explore", max_examples=200, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
