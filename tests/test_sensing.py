@@ -149,8 +149,11 @@ def test_sum_of_psi_minus_is_two_pi(xy):
     m = sense(state, 3.0, 0.25, (0.0, 0.0))
     for b in range(4):
         inr = m.in_range[b]
-        rays = np.unique(angle_mod_2pi(m.phi[b, inr]))
-        if inr.sum() >= 2 and len(rays) == inr.sum():  # shared rays are the paper's degenerate case
+        rays = np.sort(angle_mod_2pi(m.phi[b, inr]))
+        gaps = np.diff(np.r_[rays, rays[:1] + TWO_PI]) if rays.size else rays
+        # Shared rays are the paper's degenerate case; rays closer than float64's resolution of an
+        # angle near 2π (4.4e-16) are numerically shared (ψ mod 2π rounds to 2π ↦ 0), so keep a margin.
+        if inr.sum() >= 2 and gaps.min() > 1e-9:
             assert m.psi_minus[b, inr].sum() == pytest.approx(TWO_PI, abs=1e-9)
             assert m.psi_plus[b, inr].sum() == pytest.approx(TWO_PI, abs=1e-9)
 
