@@ -1,0 +1,30 @@
+import numpy as np
+import pytest
+
+import enclosing_env
+from enclosing_env.policies import Policy, actions_to_array, as_action_dict, obs_dict_to_array, policy_action_dict
+from enclosing_env.policies.hybrid import HybridPolicy
+
+
+def test_dict_helpers_round_trip():
+    env = enclosing_env.parallel_env(n_agents=3)
+    obs, _ = env.reset(seed=0)
+    arr = obs_dict_to_array(obs, env.agents)
+    assert arr.shape == (3, env.sim.layout.dim)
+    np.testing.assert_array_equal(arr[1], obs["robot_1"])
+    acts = np.arange(6.0).reshape(3, 2)
+    d = as_action_dict(acts, env.agents)
+    np.testing.assert_array_equal(actions_to_array(d, env.agents), acts)
+    with pytest.raises(ValueError, match="shape"):
+        as_action_dict(np.zeros((2, 2)), env.agents)
+
+
+def test_policy_drives_the_pettingzoo_env():
+    env = enclosing_env.parallel_env(n_agents=4, max_time=2.0)
+    pol = HybridPolicy(env.config)
+    assert isinstance(pol, Policy)
+    obs, _ = env.reset(seed=1)
+    while env.agents:
+        acts = policy_action_dict(pol, obs, env.agents)
+        np.testing.assert_array_equal(np.stack(list(acts.values())), pol.act(obs_dict_to_array(obs, env.agents)))
+        obs, *_ = env.step(acts)
