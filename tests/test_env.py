@@ -191,3 +191,17 @@ def test_exit_penalty_on_leaving_D0():
     assert info["robot_0"]["reward_components"]["exit"] == -1.0
     _, rew, _, _, info = e.step({"robot_0": np.array([1.0, 0.0])})
     assert info["robot_0"]["reward_components"]["exit"] == 0.0
+
+
+def test_proximity_and_z0_penalties():
+    e = enclosing_env.parallel_env(n_agents=3, obs_mode="rl_nn", reward_weights=RewardWeights.rl_safe())
+    init = np.array([[3.0, 0.0, 0.0], [3.0, 0.1, 0.0], [0.1, 0.0, 0.0]])  # a close pair; one robot in Z0
+    e.reset(options={"initial_state": init})
+    _, _, _, _, info = e.step({a: np.zeros(2) for a in e.agents})
+    prox = [info[a]["reward_components"]["proximity"] for a in e.agents]
+    assert prox[0] == pytest.approx(-(0.3 - 0.1) / 0.25) and prox[1] == prox[0] and prox[2] == 0.0
+    assert [info[a]["reward_components"]["z0"] for a in e.agents] == [0.0, 0.0, -1.0]
+    plain = enclosing_env.parallel_env(n_agents=3)  # default: no nearest-robot work, term 0
+    plain.reset(options={"initial_state": init})
+    _, _, _, _, info = plain.step({a: np.zeros(2) for a in plain.agents})
+    assert plain.sim.measurements.nearest is None and info["robot_0"]["reward_components"]["proximity"] == 0.0

@@ -18,8 +18,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, default=0.1, help="control period (s)")
     p.add_argument("--max-time", type=float, default=40.0, help="episode length (s)")
     p.add_argument("--init", default="mixed", help="start states: in_range, square, mixed")
-    p.add_argument("--obs-mode", default="rl", choices=("raw", "sincos", "rl"))
-    p.add_argument("--reward", default="rl", choices=("rl", "default"))
+    p.add_argument("--obs-mode", default="rl", choices=("raw", "sincos", "rl", "rl_nn"))
+    p.add_argument("--reward", default="rl", choices=("rl", "rl_safe", "default"))
     p.add_argument("--reward-weights", type=json.loads, default=None,
                    help='JSON dict overriding reward weights, e.g. \'{"exit": 10}\'')
     p.add_argument("--action-scale", type=float, nargs=2, default=(3.0, 5.0), metavar=("V", "OMEGA"))
@@ -43,12 +43,11 @@ def run(args: argparse.Namespace) -> int:
         from ..training import rllib_train
 
         return rllib_train.main_from_args(args)
-    from ..core.config import RewardWeights
-    from ..training.sb3 import train, training_config
+    from ..training.sb3 import REWARDS, train, training_config
 
     extra = {}
     if args.reward_weights:
-        base = RewardWeights.rl() if args.reward == "rl" else RewardWeights()
+        base = REWARDS[args.reward]()
         extra["reward_weights"] = {**base.__dict__, **args.reward_weights}
     if args.tensorboard:
         try:

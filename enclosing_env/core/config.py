@@ -27,7 +27,7 @@ PAPER_INITIAL_STATE: tuple[tuple[float, float, float], ...] = (
 
 INIT_MODES = ("in_range", "square", "mixed", "paper", "given")
 ACTION_MODES = ("physical", "normalized")
-OBS_MODES = ("raw", "sincos", "rl")
+OBS_MODES = ("raw", "sincos", "rl", "rl_nn")
 
 #: Largest size accepted for scales (R, v̄, ω̄, dt, max_time, square_size, a finite sensing radius,
 #: reward weights) and coordinates (target, start positions). Beyond it, v̄·dt, ω̄·dt, (2R)²,
@@ -60,6 +60,8 @@ class RewardWeights:
     fine_spacing: float = 0.0
     speed: float = 0.0
     exit: float = 0.0
+    proximity: float = 0.0
+    z0: float = 0.0
     speed_ref: float = 1.5
 
     def __post_init__(self) -> None:
@@ -71,6 +73,13 @@ class RewardWeights:
                                  + ("> 0" if f.name == "speed_ref" else ">= 0"))
             if value > MAX_MAGNITUDE:
                 raise ValueError(f"reward_weights.{f.name}={value!r} is invalid: must be <= {MAX_MAGNITUDE:g}")
+
+    @classmethod
+    def rl_safe(cls) -> RewardWeights:
+        """``rl()`` plus penalties for coming near another robot and for being in Z0 (the
+        proximity term needs the nearest-robot measurement; the simulator computes it when this
+        weight is > 0, and obs_mode="rl_nn" lets a learner see it)."""
+        return dataclasses.replace(cls.rl(), proximity=2.0, z0=5.0)
 
     @classmethod
     def rl(cls) -> RewardWeights:

@@ -22,6 +22,8 @@ idx   name                unit   range           meaning
 meaning of indices 0–9. ``obs_mode="rl"`` appends learner-friendly features computed from the raw
 ones (indices 10–22; see ``RL_FIELDS``): normalised and fine-scale copies of y_e, θ_e and
 Δψ = ψ⁻ − ψ⁺ — all local and independent of n — plus a far-field distance that never saturates.
+``obs_mode="rl_nn"`` appends to those the nearest sensed robot's distance and bearing
+(``NN_FIELDS``), so that a learner can keep clear of the others.
 Use ``layout(obs_mode)[name]`` rather than bare numbers.
 """
 
@@ -49,6 +51,10 @@ RL_FIELDS: tuple[str, ...] = (
     "in_d0", "d0_margin_fine",
 )
 FINE_SCALE = 0.25
+#: Nearest-robot features (obs_mode="rl_nn" = raw + RL_FIELDS + NN_FIELDS): its distance d_ij,
+#: finely up to NN_SCALE (1 beyond, or when no robot is sensed), and its bearing α_ij.
+NN_FIELDS: tuple[str, ...] = ("nn_distance_fine", "nn_sin_bearing", "nn_cos_bearing")
+NN_SCALE = 1.0
 #: The default layout's field names, in index order.
 OBS_FIELDS = RAW_FIELDS
 
@@ -86,19 +92,23 @@ def layout(obs_mode: str = "raw", sensing_radius: float = np.inf) -> ObsLayout:
         fields = RAW_FIELDS + SINCOS_FIELDS
         low += [-1, -1, -1, -1]
         high += [1, 1, 1, 1]
-    elif obs_mode == "rl":
+    elif obs_mode in ("rl", "rl_nn"):
         fields = RAW_FIELDS + RL_FIELDS
         low += [-1] * 7 + [0] + [-1] * 4 + [0, -1]
         high += [1] * 7 + [inf] + [1] * 4 + [1, 1]
+        if obs_mode == "rl_nn":
+            fields += NN_FIELDS
+            low += [0, -1, -1]
+            high += [1, 1, 1]
     elif obs_mode != "raw":
-        raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw', 'sincos' or 'rl'")
+        raise ValueError(f"obs_mode={obs_mode!r} is invalid: must be 'raw', 'sincos', 'rl' or 'rl_nn'")
     return ObsLayout(fields, tuple(float(v) for v in low), tuple(float(v) for v in high))
 
 
 def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0) -> np.ndarray:
     """Observation array (B, n, obs_dim), float32, from the measurements (R for ``"rl"``)."""
     B, n = m.d.shape
-    extra = {"raw": (), "sincos": SINCOS_FIELDS, "rl": RL_FIELDS}[obs_mode]
+    extra = {"raw": (), "sincos": SINCOS_FIELDS, "rl": RL_FIELDS, "rl_nn": RL_FIELDS + NN_FIELDS}[obs_mode]
     dim = len(RAW_FIELDS) + len(extra)
     # Large batches fill a field-major buffer through a (B, n, dim) view, so every field is one
     # contiguous write, then copy it to the (B, n, dim) layout once; strided writes per field
@@ -126,8 +136,17 @@ def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0) ->
         obs[..., 11] = np.where(sensed, np.cos(m.alpha), 0.0)
         obs[..., 12] = np.where(m.relay.flag, np.sin(m.relay.bearing), 0.0)
         obs[..., 13] = np.where(m.relay.flag, np.cos(m.relay.bearing), 0.0)
-    if obs_mode == "rl":
-        rl_features(obs[..., :len(RAW_FIELDS)], R, out=obs[..., len(RAW_FIELDS):])
+    if obs_mode == "rl_nn":
+        if m.nearest is None:
+            raise ValueError("obs_mode='rl_nn' needs the nearest-robot measurement: sense(..., nearest=True)")
+        k = len(RAW_FIELDS) + len(RL_FIELDS)
+        nn = m.nearest
+        obs[..., k] = np.where(nn.flag, np.minimum(nn.dist / NN_SCALE, 1.0), 1.0)
+        obs[..., k + 1] = np.where(nn.flag, np.sin(nn.bearing), 0.0)
+        obs[..., k + 2] = np.where(nn.flag, np.cos(nn.bearing), 0.0)
+    if obs_mode in ("rl", "rl_nn"):
+        k = len(RAW_FIELDS)
+        rl_features(obs[..., :k], R, out=obs[..., k:k + len(RL_FIELDS)])
     # float32 rounding can lift a value just below 2π (or π) onto the bound; keep it inside.
     np.minimum(obs[..., 5:7], np.float32(2 * np.pi), out=obs[..., 5:7])
     return np.ascontiguousarray(obs) if field_major else obs

@@ -14,6 +14,8 @@ shaping components (weight 0 unless chosen, e.g. ``RewardWeights.rl()``):
     fine_spacing  = −min(|Δψ| / 0.1, 1) in range with a neighbour, −1 out of range, else 0
     speed         = −clip(1 − v / speed_ref, 0, 1)   (a soft floor on forward speed)
     exit          = −1 on the step a robot leaves D0
+    proximity     = −clip((0.3 − d_nn) / 0.25, 0, 1), d_nn the nearest robot's distance (m)
+    z0            = −1 while a robot is in Z0
 
     r_i = Σ_k w_k · component_k
 
@@ -31,8 +33,10 @@ from .config import EnclosingConfig, RewardWeights
 from .sensing import Measurements
 
 REWARD_COMPONENTS: tuple[str, ...] = ("orbit", "heading", "spacing", "progress", "local_spacing",
-                                      "fine_orbit", "fine_heading", "fine_spacing", "speed", "exit")
+                                      "fine_orbit", "fine_heading", "fine_spacing", "speed", "exit",
+                                      "proximity", "z0")
 FINE = 0.1  # about twice the success tolerance (RL_NOTES.md)
+PROX_FAR, PROX_SPAN = 0.3, 0.25  # proximity penalty: 0 beyond 0.3 m, −1 at 0.05 m and closer
 
 
 def effective_psi_minus(m: Measurements) -> np.ndarray:
@@ -72,6 +76,10 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
         "fine_spacing": fine_sp,
         "speed": -np.minimum(np.maximum(1.0 - v / config.reward_weights.speed_ref, 0.0), 1.0),
         "exit": np.where(was_out | m.in_d0, -0.0, -1.0),
+        # without the nearest-robot measurement (it was not asked for) the term is 0
+        "proximity": (np.zeros_like(ay) if m.nearest is None else np.where(
+            m.nearest.flag, -np.minimum(np.maximum((PROX_FAR - m.nearest.dist) / PROX_SPAN, 0.0), 1.0), 0.0)),
+        "z0": np.where(m.d < config.r0, -1.0, -0.0),
     }
 
 

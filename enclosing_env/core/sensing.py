@@ -251,6 +251,36 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -
 
 
 @dataclass(frozen=True)
+class Nearest:
+    """The nearest other robot within the sensing radius, as robot i measures it (Fig. 1):
+    flag, distance d_ij and bearing α_ij in i's frame (0 when flag is False). Each (B, n)."""
+
+    flag: np.ndarray
+    dist: np.ndarray
+    bearing: np.ndarray
+
+
+def nearest_robot(state: np.ndarray, sensing_radius: float = np.inf) -> Nearest:
+    """Distance and bearing of each robot's nearest sensed robot. O(n²) pairs: computed only for
+    the learner observation ``obs_mode="rl_nn"`` and the proximity reward, never by default."""
+    B, n, _ = state.shape
+    if n < 2:
+        z = np.zeros((B, n))
+        return Nearest(np.zeros((B, n), dtype=bool), z, z.copy())
+    p = state[..., :2]
+    diff = p[:, None, :, :] - p[:, :, None, :]  # (B, i, j, 2): p_j − p_i
+    dist = np.hypot(diff[..., 0], diff[..., 1])
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    dist = np.where(dist <= sensing_radius, dist, np.inf)
+    j = np.argmin(dist, axis=2)
+    dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
+    flag = np.isfinite(dj)
+    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
+    bearing = wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+    return Nearest(flag, np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
+
+
+@dataclass(frozen=True)
 class Measurements:
     """Everything a robot can measure, plus the truth the env and metrics use. Each (B, n)."""
 
@@ -264,6 +294,7 @@ class Measurements:
     target_sensed: np.ndarray
     sep: Separation
     relay: Relay
+    nearest: Nearest | None = None  # computed on request (sense(..., nearest=True))
 
     @property
     def psi_minus(self) -> np.ndarray:
@@ -279,11 +310,12 @@ class Measurements:
 
 
 def sense(state: np.ndarray, R: float, r0: float, target: tuple[float, float],
-          sensing_radius: float = np.inf) -> Measurements:
-    """All measurements of SPEC §2 for states (B, n, 3)."""
+          sensing_radius: float = np.inf, nearest: bool = False) -> Measurements:
+    """All measurements of SPEC §2 for states (B, n, 3) (and the nearest robot, if asked)."""
     phi, d, alpha = target_geometry(state, target)
     y_e, theta_e = orbit_errors(d, alpha, R)
     in_d0, in_rng = range_flags(d, R, r0)
     sensed = d <= sensing_radius
     return Measurements(phi, d, alpha, y_e, theta_e, in_d0, in_rng, sensed,
-                        separation_angles(phi, in_rng), relay(state, sensed, sensing_radius))
+                        separation_angles(phi, in_rng), relay(state, sensed, sensing_radius),
+                        nearest_robot(state, sensing_radius) if nearest else None)

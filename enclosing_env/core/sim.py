@@ -58,6 +58,8 @@ class BatchSim:
         self.n = config.n_agents
         self.layout = layout(config.obs_mode, config.sensing_radius)
         self._bound = np.array(config.action_scale or (config.v_max, config.omega_max))
+        # the O(n²) nearest-robot measurement only when the observation or the reward uses it
+        self._nearest = config.obs_mode == "rl_nn" or config.reward_weights.proximity > 0
         self._normalized = config.action_mode == "normalized"
         # saturation box of the incoming actions: [−1, 1]² when normalised, else the bounds
         self._high = np.array([1.0, 1.0]) if self._normalized else np.array([config.v_max, config.omega_max])
@@ -109,7 +111,7 @@ class BatchSim:
 
     def _observe(self) -> np.ndarray:
         c = self.config
-        self.measurements = sense(self.state, c.R, c.r0, c.target, c.sensing_radius)
+        self.measurements = sense(self.state, c.R, c.r0, c.target, c.sensing_radius, self._nearest)
         self.team = team_metrics(self.measurements, self.state[..., :2], self.n, c.tol, c.tol_fine)
         return build_observation(self.measurements, c.obs_mode, c.R)
 

@@ -35,16 +35,20 @@ PPO_DEFAULTS: dict[str, Any] = dict(
 )
 
 
+REWARDS = {"rl": RewardWeights.rl, "rl_safe": RewardWeights.rl_safe, "default": RewardWeights}
+
+
 def training_config(reward: str = "rl", **overrides: Any) -> EnclosingConfig:
     """The environment configuration for training: ``RL_ENV_DEFAULTS`` with overrides.
 
-    ``reward``: "rl" (``RewardWeights.rl()``) or "default" (the env's default weights).
+    ``reward``: "rl" (``RewardWeights.rl()``), "rl_safe" (``RewardWeights.rl_safe()``: plus
+    proximity and Z0 penalties) or "default" (the env's default weights).
     """
-    if reward not in ("rl", "default"):
-        raise ValueError(f"reward={reward!r} is invalid: must be 'rl' or 'default'")
+    if reward not in REWARDS:
+        raise ValueError(f"reward={reward!r} is invalid: must be one of {sorted(REWARDS)}")
     kw = {**RL_ENV_DEFAULTS, **overrides}
     if "reward_weights" not in kw:
-        kw["reward_weights"] = RewardWeights.rl() if reward == "rl" else RewardWeights()
+        kw["reward_weights"] = REWARDS[reward]()
     return EnclosingConfig.from_kwargs(**kw)
 
 
