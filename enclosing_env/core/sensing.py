@@ -214,6 +214,18 @@ class Relay:
     bearing: np.ndarray
 
 
+def _pairwise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets p_j − p_i (B, i, j, 2) and distances d_ij (B, i, j) between robots."""
+    diff = p[:, None, :, :] - p[:, :, None, :]
+    return diff, np.hypot(diff[..., 0], diff[..., 1])
+
+
+def _bearing_of(state: np.ndarray, diff: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """α_ij: bearing of robot j[b, i] in robot i's frame (Fig. 1), in [−π, π)."""
+    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
+    return wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+
+
 def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -> Relay:
     """Relay measurement for robots that do not sense the target (SPEC §4, the paper's Sec. 4).
 
@@ -228,8 +240,7 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -
         none.fill(-1)
         return Relay(np.zeros((B, n), dtype=bool), none, np.zeros((B, n)), np.zeros((B, n)))
     p = state[..., :2]
-    diff = p[:, None, :, :] - p[:, :, None, :]  # (B, i, j, 2): p_j − p_i
-    dist = np.hypot(diff[..., 0], diff[..., 1])
+    diff, dist = _pairwise(p)
     adj = dist <= sensing_radius
     adj[:, np.arange(n), np.arange(n)] = False
     hops = np.where(target_sensed, 0.0, np.inf)
@@ -245,8 +256,7 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float) -
     j = np.argmin(near, axis=2)
     flag = ~target_sensed & np.isfinite(best[..., 0])
     dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
-    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
-    bearing = wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+    bearing = _bearing_of(state, diff, j)
     return Relay(flag, np.where(flag, j, -1), np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
 
 
@@ -268,15 +278,13 @@ def nearest_robot(state: np.ndarray, sensing_radius: float = np.inf) -> Nearest:
         z = np.zeros((B, n))
         return Nearest(np.zeros((B, n), dtype=bool), z, z.copy())
     p = state[..., :2]
-    diff = p[:, None, :, :] - p[:, :, None, :]  # (B, i, j, 2): p_j − p_i
-    dist = np.hypot(diff[..., 0], diff[..., 1])
+    diff, dist = _pairwise(p)
     dist[:, np.arange(n), np.arange(n)] = np.inf
     dist = np.where(dist <= sensing_radius, dist, np.inf)
     j = np.argmin(dist, axis=2)
     dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
     flag = np.isfinite(dj)
-    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
-    bearing = wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+    bearing = _bearing_of(state, diff, j)
     return Nearest(flag, np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
 
 
