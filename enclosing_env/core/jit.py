@@ -1,0 +1,117 @@
+"""The compiler: numba, and the scalar angle helpers every kernel shares.
+
+Every hot loop of the core is a numba function compiled once per machine (``cache=True``) and
+written as a plain loop over environments and robots in the paper's symbols. ``kernel`` compiles
+one Python function twice: ``.serial`` (the default) and ``.parallel``, whose outer ``prange``
+loop over environments runs on numba's threads (``set_threads``). Both run the same code, so
+their results are identical; only the schedule differs.
+
+``NUMBA_DISABLE_JIT=1`` turns every kernel back into the Python function it was written as
+(``prange`` is then ``range``): slow, but every line can be stepped through in a debugger.
+
+The angle helpers reproduce numpy's float semantics exactly (``np.mod`` is fmod plus a sign fix),
+so a kernel gives the bits the numpy expression would.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numba
+import numpy as np
+from numba import prange
+
+__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads",
+           "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+#: True when numba is switched off (``NUMBA_DISABLE_JIT=1``): kernels run as plain Python.
+JIT_DISABLED = bool(int(os.environ.get("NUMBA_DISABLE_JIT", "0") or "0"))
+
+_OPTIONS: dict[str, Any] = dict(cache=True, nogil=True, error_model="numpy")
+
+
+def inline(fn: Callable) -> Callable:
+    """A scalar or per-environment helper, compiled and inlined into the kernels that call it."""
+    return numba.njit(**_OPTIONS)(fn)
+
+
+class Kernel:
+    """A batch loop compiled serially and with numba's threads (see the module docstring)."""
+
+    def __init__(self, fn: Callable) -> None:
+        self.serial = numba.njit(**_OPTIONS)(fn)
+        self.parallel = numba.njit(parallel=True, **_OPTIONS)(fn) if not JIT_DISABLED else self.serial
+        self.__name__ = fn.__name__
+        self.__doc__ = fn.__doc__
+        self.__wrapped__ = fn
+
+    def __call__(self, *args: Any) -> Any:
+        return (self.parallel if _THREADS[0] > 1 else self.serial)(*args)
+
+
+def kernel(fn: Callable) -> Kernel:
+    return Kernel(fn)
+
+
+# numba's thread count; 1 (serial kernels) by default: this project's machines have two shared
+# cores, and at n = 5 a thread pays off only from B ≈ 1000 (benchmarks/bench_step.py --threads).
+_THREADS = [1]
+
+
+def set_threads(count: int | None) -> int:
+    """Run the batch kernels on ``count`` threads (1: serial; None: numba's default, all cores).
+    Returns the previous setting."""
+    prev = _THREADS[0]
+    if count is None:
+        count = numba.config.NUMBA_NUM_THREADS
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"threads={count!r} is invalid: must be a positive int (1 = serial)")
+    if count > numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"threads={count!r} is invalid: numba has {numba.config.NUMBA_NUM_THREADS} threads "
+                         "on this machine (NUMBA_NUM_THREADS)")
+    if count > 1 and not JIT_DISABLED:
+        numba.set_num_threads(count)
+    _THREADS[0] = count
+    return prev
+
+
+def threads() -> int:
+    """The current thread count of the batch kernels (``set_threads``)."""
+    return _THREADS[0]
+
+
+# ------------------------------------------------------------------ angles
+@inline
+def mod_2pi(x: float) -> float:
+    """``np.mod(x, 2π)`` bit for bit: fmod, then the sign fix numpy applies (a zero result is +0)."""
+    r = np.fmod(x, TWO_PI)
+    if r != 0.0:
+        if r < 0.0:
+            r += TWO_PI
+    else:
+        r = 0.0
+    return r
+
+
+@inline
+def wrap(a: float) -> float:
+    """An angle wrapped to [−π, π): ``dynamics.wrap_angle`` for one value (the same bits)."""
+    w = mod_2pi(a + PI) - PI
+    if w >= PI:
+        w -= TWO_PI
+    return w
+
+
+@inline
+def angle_mod_2pi_s(a: float) -> float:
+    """a mod 2π in [0, 2π), a result of exactly 2π mapped to 0 (``sensing.angle_mod_2pi``)."""
+    r = mod_2pi(a)
+    if r >= TWO_PI:
+        r = 0.0
+    return r
