@@ -31,12 +31,18 @@ import numpy as np
 from ..core.config import EnclosingConfig, safe_repr
 from ..core.dynamics import saturate, wrap_angle
 from ..core.observation import layout_for
+from ..core.jit import inline, kernel, prange, wrap
 from ..core.sensing import orbit_errors
 from .base import check_config, real_observation
 
 #: Floor on d_i0 = R + y_e in the terms v·cos θ_e / (R + y_e): only a robot closer than this to
 #: the target (deep in Z0, where no robot should be) sees it, and it keeps ω finite at d = 0.
 _D_FLOOR = 1e-9
+
+
+#: The observation fields the law reads, in the order ``_act_kernel`` indexes them.
+_FIELDS = ("target_sensed", "d_target", "alpha_target", "has_neighbour", "psi_minus", "psi_plus",
+           "relay_flag", "relay_bearing")
 
 
 class Region(IntEnum):
@@ -199,6 +205,29 @@ _BOUND_LABELS: dict[str, str] = {
 
 
 # ---------------------------------------------------------------------- partition (docs/model.md §3)
+@inline
+def orbit_errors_s(d: float, alpha: float, R: float) -> tuple[float, float]:
+    return d - R, wrap(-alpha - 0.5 * math.pi)
+
+
+@inline
+def _region(y: float, th: float, a: float, eps: float) -> int:
+    """The cell of (y_e, θ_e), θ_e already wrapped (see ``classify``)."""
+    if abs(y) <= a and abs(th) <= a and abs(y + th) <= a:
+        return 0  # Region.S
+    if th >= a - eps:
+        return 1  # Region.S1
+    if th <= -a + eps:
+        return 2  # Region.S2
+    return 3 if y > 0.0 else 4  # Region.S3, Region.S4
+
+
+@kernel
+def _classify_kernel(y: np.ndarray, th: np.ndarray, a: float, eps: float, out: np.ndarray) -> None:
+    for i in prange(y.size):
+        out[i] = _region(y[i], wrap(th[i]), a, eps)
+
+
 def classify(y_e: np.ndarray, theta_e: np.ndarray, a: float, eps: float) -> np.ndarray:
     """Region code (``Region`` S…S4) of each (y_e, θ_e), elementwise (Sec. 3.1, Fig. 6).
 
@@ -208,14 +237,23 @@ def classify(y_e: np.ndarray, theta_e: np.ndarray, a: float, eps: float) -> np.n
     y_e > R — are classified by the same rules: the laws stay defined there, and the caller
     decides what "outside D0" means (``HybridPolicy`` uses OUT for d_i0 > 2R).
     """
-    y = np.asarray(y_e, dtype=np.float64)
-    th = wrap_angle(np.asarray(theta_e, dtype=np.float64))
-    in_s = (np.abs(y) <= a) & (np.abs(th) <= a) & (np.abs(y + th) <= a)
-    return np.select(
-        [in_s, th >= a - eps, th <= -a + eps, y > 0.0],
-        [Region.S, Region.S1, Region.S2, Region.S3],
-        default=Region.S4,
-    ).astype(np.int64)
+    y, th = np.broadcast_arrays(np.asarray(y_e, dtype=np.float64), np.asarray(theta_e, dtype=np.float64))
+    out = np.empty(y.shape, dtype=np.int64)
+    _classify_kernel(np.ascontiguousarray(y).reshape(-1), np.ascontiguousarray(th).reshape(-1),
+                     float(a), float(eps), out.reshape(-1))
+    return out
+
+
+@inline
+def _sat_delta(x: float, delta: float) -> float:
+    if abs(x) >= delta:
+        return x
+    return delta if x >= 0.0 else -delta
+
+
+@inline
+def _gamma(x: float, gamma0: float) -> float:
+    return 0.0 if x >= 0.0 else -gamma0
 
 
 def sat_delta(x: np.ndarray, delta: float) -> np.ndarray:
@@ -227,6 +265,75 @@ def sat_delta(x: np.ndarray, delta: float) -> np.ndarray:
 def gamma(x: np.ndarray, gamma0: float) -> np.ndarray:
     """Γ of law (4): 0 for x ≥ 0, −γ0 for x < 0."""
     return np.where(np.asarray(x) >= 0.0, 0.0, -gamma0)
+
+
+# The law's constants, packed for the kernels: P_R, P_GAMMA0, … index the parameter vector.
+(P_R, P_GAMMA0, P_C, P_A, P_EPS, P_K, P_K1, P_K2, P_K3, P_K4, P_K5, P_DELTA, P_VOUT, P_KALPHA, P_SWAP,
+ P_VMAX, P_WMAX) = range(17)
+
+
+@inline
+def _hybrid_law(region: int, y: float, th: float, has_nb: float, psi_m: float, psi_p: float,
+                sensed: float, relay_flag: float, alpha_t: float, relay_b: float,
+                p: np.ndarray) -> tuple[float, float]:
+    """(v, ω) of the law the cell ``region`` selects (before saturation); p: the constants."""
+    R = p[P_R]
+    if region == 5:  # OUT (docs/model.md §4): track the target if sensed, else the relay; nothing → stop
+        sees = sensed > 0.5
+        if not (sees or relay_flag > 0.5):
+            return 0.0, 0.0
+        alpha = alpha_t if sees else relay_b
+        return p[P_VOUT] * math.cos(alpha), p[P_KALPHA] * alpha
+    s, co = math.sin(th), math.cos(th)
+    d = max(R + y, _D_FLOOR)
+    if region == 0:  # law (4); cos θ_e ≥ cos a > 0 in S
+        gap = psi_m - psi_p
+        if p[P_SWAP] != 0.0:
+            gap = -gap
+        speed = p[P_C] - _gamma(gap, p[P_GAMMA0]) if has_nb > 0.5 else p[P_C]
+        v = speed * d / co
+        k = p[P_K]
+        return v, v * (-(y + k * th + 2.0 * s) / k - co / d)
+    if region == 1 or region == 2:  # laws (8), (9): Sat_δ(sin θ_e) is never smaller than δ > 0
+        v = -p[P_K1] * y / _sat_delta(s, p[P_DELTA])
+        shift = th - p[P_A] + p[P_EPS] if region == 1 else th + p[P_A] - p[P_EPS]
+        return v, -p[P_K2] * shift - v * co / d
+    if region == 3:  # law (10)
+        v = -p[P_K3] * th
+        return v, -p[P_K4] - v * co / d
+    v = p[P_K3] * th  # law (11)
+    return v, p[P_K5] - v * co / d
+
+
+@kernel
+def _law_kernel(region: np.ndarray, y: np.ndarray, th: np.ndarray, has_nb: np.ndarray, psi_m: np.ndarray,
+                psi_p: np.ndarray, sensed: np.ndarray, relay_flag: np.ndarray, alpha_t: np.ndarray,
+                relay_b: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    for i in prange(region.size):
+        out[i, 0], out[i, 1] = _hybrid_law(region[i], y[i], th[i], has_nb[i], psi_m[i], psi_p[i], sensed[i],
+                                           relay_flag[i], alpha_t[i], relay_b[i], p)
+
+
+@kernel
+def _act_kernel(obs: np.ndarray, idx: np.ndarray, p: np.ndarray, actions: np.ndarray, region: np.ndarray,
+                saturated: np.ndarray) -> None:
+    """The whole law from observation rows (M, obs_dim): fields, y_e and θ_e, cell, law, saturation."""
+    R, vb, wb = p[P_R], p[P_VMAX], p[P_WMAX]
+    for i in prange(obs.shape[0]):
+        o = obs[i]
+        # np.float64, not float(): numba's float() keeps a float32 a float32
+        sensed, d_t, alpha_t = np.float64(o[idx[0]]), np.float64(o[idx[1]]), np.float64(o[idx[2]])
+        y, th = orbit_errors_s(d_t, alpha_t, R)
+        if sensed > 0.5 and d_t <= 2.0 * R:
+            cell = _region(y, wrap(th), p[P_A], p[P_EPS])
+        else:
+            cell = 5
+        region[i] = cell
+        v, w = _hybrid_law(cell, y, th, np.float64(o[idx[3]]), np.float64(o[idx[4]]), np.float64(o[idx[5]]),
+                           sensed, np.float64(o[idx[6]]), alpha_t, np.float64(o[idx[7]]), p)
+        vs, ws = min(max(v, -vb), vb), min(max(w, -wb), wb)
+        actions[i, 0], actions[i, 1] = vs, ws
+        saturated[i] = vs != v or ws != w
 
 
 # ---------------------------------------------------------------------- the policy
@@ -270,9 +377,12 @@ class HybridPolicy:
         g = self.gains
         self.v_out = g.v_out if g.v_out is not None else g.c * config.R
         self.layout = layout_for(config)
-        self._idx = {name: self.layout[name] for name in (
-            "target_sensed", "d_target", "alpha_target", "has_neighbour",
-            "psi_minus", "psi_plus", "relay_flag", "relay_bearing")}
+        self._idx = {name: self.layout[name] for name in _FIELDS}
+        self._idx_array = np.array([self._idx[name] for name in _FIELDS], dtype=np.int64)
+        self._params = np.array([config.R, g.gamma0, g.c, g.a, g.eps, g.k, g.k1, g.k2, g.k3, g.k4, g.k5, g.delta,
+                                 self.v_out, g.k_alpha, float(g.swap_spacing_sign), config.v_max, config.omega_max])
+        # subclasses that reshape the fields or the law take the general path (fields → law)
+        self._fused = type(self)._fields is HybridPolicy._fields and type(self)._law is HybridPolicy._law
 
     # -------------------------------------------------------------- public API
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -286,6 +396,14 @@ class HybridPolicy:
     def act_with_info(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(actions (..., 2), regions (...), saturated (...)): the law, the cell that chose it,
         and whether the saturation to (v̄, ω̄) changed it."""
+        if self._fused:
+            o = self._checked(obs)
+            lead = o.shape[:-1]
+            rows = np.ascontiguousarray(o).reshape(-1, o.shape[-1])
+            actions, region = np.empty((rows.shape[0], 2)), np.empty(rows.shape[0], dtype=np.int64)
+            saturated = np.empty(rows.shape[0], dtype=bool)
+            _act_kernel(rows, self._idx_array, self._params, actions, region, saturated)
+            return actions.reshape(lead + (2,)), region.reshape(lead), saturated.reshape(lead)
         f = self._fields(obs)
         region = self._regions(f)
         raw = self._law(f, region)
@@ -293,11 +411,18 @@ class HybridPolicy:
         return actions, region, saturated
 
     # -------------------------------------------------------------- internals
-    def _fields(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+    def _checked(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as a real, finite array (..., obs_dim) (float32 or float64: the law
+        computes in float64 either way)."""
         o = real_observation(obs, self.layout.dim, f"observation (obs_mode={self.config.obs_mode!r})")
-        o = np.asarray(o, dtype=np.float64)  # float32 observations; compute in float64
-        if not np.all(np.isfinite(o)):
+        if o.dtype.kind != "f":
+            o = o.astype(np.float64)
+        if not np.isfinite(o).all():
             raise ValueError("observation contains non-finite values")
+        return o
+
+    def _fields(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        o = np.asarray(self._checked(obs), dtype=np.float64)
         f = {name: o[..., i] for name, i in self._idx.items()}
         f["y_e"], f["theta_e"] = orbit_errors(f["d_target"], f["alpha_target"], self.config.R)
         return f
@@ -308,43 +433,15 @@ class HybridPolicy:
         return np.where(inside, cell, np.int64(Region.OUT))
 
     def _law(self, f: dict[str, np.ndarray], region: np.ndarray) -> np.ndarray:
-        g, R = self.gains, self.config.R
-        y, th = f["y_e"], f["theta_e"]
-        s, co = np.sin(th), np.cos(th)
-        d = np.maximum(R + y, _D_FLOOR)
-        in_s = region == Region.S
-
-        # Law (4). cos θ_e ≥ cos a > 0 in S; elsewhere the value is discarded, so any safe
-        # denominator will do.
-        gap = f["psi_minus"] - f["psi_plus"]
-        if g.swap_spacing_sign:
-            gap = -gap
-        speed = np.where(f["has_neighbour"] > 0.5, g.c - gamma(gap, g.gamma0), g.c)
-        v4 = speed * d / np.where(in_s, co, 1.0)
-        w4 = v4 * (-(y + g.k * th + 2.0 * s) / g.k - co / d)
-
-        # Laws (8), (9): the same v; Sat_δ(sin θ_e) is never smaller than δ > 0 in size.
-        v89 = -g.k1 * y / sat_delta(s, g.delta)
-        w8 = -g.k2 * (th - g.a + g.eps) - v89 * co / d
-        w9 = -g.k2 * (th + g.a - g.eps) - v89 * co / d
-
-        # Laws (10), (11).
-        v10 = -g.k3 * th
-        w10 = -g.k4 - v10 * co / d
-        v11 = g.k3 * th
-        w11 = g.k5 - v11 * co / d
-
-        # Outside D0 (docs/model.md §4): track the target if sensed, else the relay; nothing → stop.
-        sensed = f["target_sensed"] > 0.5
-        follows = sensed | (f["relay_flag"] > 0.5)
-        alpha = np.where(sensed, f["alpha_target"], f["relay_bearing"])
-        v_out = np.where(follows, self.v_out * np.cos(alpha), 0.0)
-        w_out = np.where(follows, g.k_alpha * alpha, 0.0)
-
-        conds = [in_s, region == Region.S1, region == Region.S2, region == Region.S3, region == Region.S4]
-        v = np.select(conds, [v4, v89, v89, v10, v11], default=v_out)
-        w = np.select(conds, [w4, w8, w9, w10, w11], default=w_out)
-        return np.stack([v, w], axis=-1)
+        """The unsaturated (v, ω) (..., 2) of the law each robot's cell selects (``_hybrid_law``)."""
+        shape = region.shape
+        flat = [np.ascontiguousarray(np.broadcast_to(np.asarray(f[k], dtype=np.float64), shape)).reshape(-1)
+                for k in ("y_e", "theta_e", "has_neighbour", "psi_minus", "psi_plus", "target_sensed",
+                          "relay_flag", "alpha_target", "relay_bearing")]
+        out = np.empty(shape + (2,))
+        _law_kernel(np.ascontiguousarray(region, dtype=np.int64).reshape(-1), *flat, self._params,
+                    out.reshape(-1, 2))
+        return out
 
 
 __all__ = ["HybridGains", "HybridPolicy", "Region", "check_gains", "classify", "gamma", "sat_delta"]
