@@ -5,14 +5,12 @@ never need their trajectories stored.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
-from ._fastops import SMALL, row_reduce
-from .dynamics import wrap_angle
-from .reward import effective_psi_minus
+from .jit import PI, TWO_PI, inline, kernel, prange, wrap
 from .sensing import Measurements
 
 
@@ -29,89 +27,229 @@ class TeamMetrics:
     min_distance: np.ndarray       # minimum pairwise distance (inf when n = 1)
 
 
+# The empty mask passed where no mask applies (``masked`` False: every robot counts).
+_NO_MASK = np.ones((1, 0), dtype=np.bool_)
+_NO_MASK.flags.writeable = False
+
+
+@inline
+def _max(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (NaN propagates)."""
+    return a if (a >= b or a != a) else b
+
+
+# ------------------------------------------------------------------ spacing, orbit errors, holds
+@inline
+def _spacing_error_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, alive: np.ndarray,
+                       masked: bool, spacing: float) -> float:
+    """e_ψ = max over the robots in range (and alive, if ``masked``) of |ψ⁻_i − spacing|, where a
+    robot alone in range counts ψ⁻ = 2π (``reward.effective_psi_minus``); 2π when none is in range."""
+    worst = 0.0
+    anyone = False
+    for i in range(psi_minus.shape[0]):
+        if in_range[i] and (not masked or alive[i]):
+            eff = psi_minus[i] if has[i] else TWO_PI
+            worst = _max(worst, abs(eff - spacing))
+            anyone = True
+    return worst if anyone else TWO_PI
+
+
+@inline
+def _formation_holds(e_psi: float, e_y: float, e_theta: float, all_in_range: bool, tol: float) -> bool:
+    """All robots in range and all three errors below ``tol`` (docs/metrics.md)."""
+    return all_in_range and e_psi < tol and e_y < tol and e_theta < tol
+
+
+@inline
+def _team_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, y_e: np.ndarray, theta_e: np.ndarray,
+              alive: np.ndarray, masked: bool, n_agents: int, tol: float,
+              tol_fine: float) -> tuple[float, float, float, bool, bool, bool]:
+    """(e_ψ, e_y, e_θ, all in range, holds at tol, holds at tol_fine) of one environment.
+
+    ``masked``: over the alive robots only, e_ψ against 2π/n_alive, "all in range" meaning every
+    alive robot (and at least one alive); else over every robot against 2π/n_agents.
+    """
+    n = psi_minus.shape[0]
+    e_y = 0.0
+    e_theta = 0.0
+    all_in = True
+    n_alive = 0
+    for i in range(n):
+        if not masked or alive[i]:
+            e_y = _max(e_y, abs(y_e[i]))
+            e_theta = _max(e_theta, abs(theta_e[i]))
+            all_in = all_in and in_range[i]
+            n_alive += 1
+    if masked:
+        spacing = TWO_PI / max(n_alive, 1)
+        all_in = all_in and n_alive > 0
+    else:
+        spacing = TWO_PI / n_agents
+    e_psi = _spacing_error_row(psi_minus, has, in_range, alive, masked, spacing)
+    return (e_psi, e_y, e_theta, all_in, _formation_holds(e_psi, e_y, e_theta, all_in, tol),
+            _formation_holds(e_psi, e_y, e_theta, all_in, tol_fine))
+
+
+@kernel
+def _spacing_error_kernel(psi_minus, has, in_range, spacing):  # pragma: no cover - compiled
+    B = psi_minus.shape[0]
+    out = np.empty(B)
+    for b in prange(B):
+        out[b] = _spacing_error_row(psi_minus[b], has[b], in_range[b], _NO_MASK[0], False, spacing)
+    return out
+
+
+@kernel
+def _formation_holds_kernel(e_psi, e_y, e_theta, all_in_range, tol, out):  # pragma: no cover - compiled
+    for k in prange(out.shape[0]):
+        out[k] = _formation_holds(e_psi[k], e_y[k], e_theta[k], all_in_range[k], tol)
+
+
+@kernel
+def _team_kernel(psi_minus, has, in_range, y_e, theta_e, alive, masked, n_agents, tol,
+                 tol_fine):  # pragma: no cover - compiled
+    B = psi_minus.shape[0]
+    if masked:  # the alive variant only when someone has failed somewhere in the batch
+        masked = False
+        for b in range(B):
+            for i in range(alive.shape[1]):
+                if not alive[b, i]:
+                    masked = True
+    F = np.empty((3, B))
+    Bo = np.empty((3, B), dtype=np.bool_)
+    for b in prange(B):
+        F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(
+            psi_minus[b], has[b], in_range[b], y_e[b], theta_e[b], alive[b if masked else 0], masked, n_agents,
+            tol, tol_fine)
+    return F, Bo
+
+
 def spacing_error(m: Measurements, n_agents: int) -> np.ndarray:
     """e_ψ = max over robots in range of |ψ⁻_i − 2π/n|; 2π when no robot is in range."""
-    err = np.abs(effective_psi_minus(m) - 2.0 * np.pi / n_agents)
-    worst = row_reduce(np.maximum, np.where(m.in_range, err, 0.0))
-    return np.where(row_reduce(np.logical_or, m.in_range), worst, 2.0 * np.pi)
+    return _spacing_error_kernel(m.sep.psi_minus, m.sep.has_neighbour, m.in_range, 2.0 * np.pi / n_agents)
 
 
 def formation_holds(e_psi: np.ndarray, e_y: np.ndarray, e_theta: np.ndarray,
                     all_in_range: np.ndarray, tol: float) -> np.ndarray:
     """All robots in range and all three errors below ``tol`` (docs/metrics.md)."""
-    return all_in_range & (e_psi < tol) & (e_y < tol) & (e_theta < tol)
+    e_psi, e_y, e_theta, allin = np.broadcast_arrays(np.asarray(e_psi, np.float64), np.asarray(e_y, np.float64),
+                                                     np.asarray(e_theta, np.float64), np.asarray(all_in_range, bool))
+    out = np.empty(e_psi.shape, dtype=np.bool_)
+    _formation_holds_kernel(e_psi.reshape(-1), e_y.reshape(-1), e_theta.reshape(-1), allin.reshape(-1), float(tol),
+                            out.reshape(-1))
+    return out
+
+
+# ------------------------------------------------------------------ distances between robots
+#: Up to this many robots every pair; beyond, a sweep in x order.
+_ALL_PAIRS_MAX_N = 32
+
+
+@inline
+def _pair_min_update(dx: float, dy: float, best: float, best2: float) -> tuple[float, float]:
+    """Fold the pair (dx, dy) into (best = the smallest hypot so far, best2 = the smallest
+    dx² + dy² so far). hypot (slow) is evaluated only for pairs whose squared distance is within
+    a 1e-12 relative margin of the smallest so far: the pair with the smallest hypot has a
+    squared distance within a few ulps of the smallest one (each is accurate to ~2 ulps), unless
+    the squares under- or overflow (then hypot settles it). NaN propagates as in ``np.minimum``."""
+    d2 = dx * dx + dy * dy
+    if d2 <= best2 * (1.0 + 1e-12) or not (d2 > 1e-280 and d2 < 1e280):
+        h = math.hypot(dx, dy)
+        if h < best or h != h:
+            if best == best:  # a NaN stays
+                best = h
+        if d2 < best2:
+            best2 = d2
+    return best, best2
+
+
+@inline
+def _min_distance_row(pos: np.ndarray, present: np.ndarray, masked: bool) -> float:
+    """min over pairs of (present, if ``masked``) robots of d_ij = hypot(x_j − x_i, y_j − y_i);
+    inf with fewer than two. Exact. Small teams: every pair. Larger ones: a sweep over the robots
+    sorted by x, each paired with the following ones while they are closer in x than the best
+    distance so far (further ones can only be further apart)."""
+    n = pos.shape[0]
+    best = np.inf
+    best2 = np.inf
+    if n <= _ALL_PAIRS_MAX_N:
+        for i in range(n):
+            if masked and not present[i]:
+                continue
+            for j in range(i + 1, n):
+                if masked and not present[j]:
+                    continue
+                best, best2 = _pair_min_update(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], best, best2)
+        return best
+    m = 0
+    keep = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        if not masked or present[i]:
+            keep[m] = i
+            m += 1
+    x = np.empty(m)
+    y = np.empty(m)
+    for k in range(m):
+        x[k] = pos[keep[k], 0]
+        y[k] = pos[keep[k], 1]
+        if x[k] != x[k] or y[k] != y[k]:
+            return np.nan
+    order = np.argsort(x)
+    for a in range(m):
+        i = order[a]
+        for c in range(a + 1, m):
+            j = order[c]
+            dx = x[j] - x[i]  # ≥ 0
+            if not dx < best:
+                break
+            best, best2 = _pair_min_update(dx, y[j] - y[i], best, best2)
+    return best
+
+
+@kernel
+def _min_distance_kernel(pos, present, masked):  # pragma: no cover - compiled
+    B = pos.shape[0]
+    out = np.empty(B)
+    for b in prange(B):
+        out[b] = _min_distance_row(pos[b], present[b if masked else 0], masked)
+    return out
 
 
 def min_pairwise_distance(pos: np.ndarray, present: np.ndarray | None = None) -> np.ndarray:
     """Minimum distance over pairs of robots, positions (B, n, 2) → (B,). Exact.
 
     ``present`` (B, n): only pairs of present robots count (a vanished robot is gone); inf where
-    fewer than two are present. None: every robot.
-
-    Small teams (n ≤ 24): every pair at once. Larger ones: sweep over robots sorted by x: pairs k
-    places apart in that order are examined for k = 1, 2, … until every such pair is further
-    apart in x than the best distance so far (further offsets can only be further apart). Near
-    O(n log n) for spread-out robots. Both give the same bits: a pair's distance is
-    hypot(|Δx|, |Δy|) whichever robot comes first (IEEE subtraction is sign-symmetric).
+    fewer than two are present. None: every robot. Small teams: every pair; larger ones (n > 32):
+    a sweep over the robots sorted by x (``_min_distance_row``), near O(n log n) for spread-out
+    robots. Both give the same bits: a pair's distance is hypot(|Δx|, |Δy|) whichever robot
+    comes first (IEEE subtraction is sign-symmetric).
     """
-    B, n, _ = pos.shape
-    if n < 2:
-        return np.full(B, np.inf)
-    if present is not None and not present.all():
-        i, j = _pairs(n)
-        d = np.hypot(pos[:, j, 0] - pos[:, i, 0], pos[:, j, 1] - pos[:, i, 1])
-        return np.where(present[:, i] & present[:, j], d, np.inf).min(axis=1)
-    x, y = pos[..., 0], pos[..., 1]
-    if n <= _ALL_PAIRS_MAX_N:
-        if B * n <= SMALL:
-            i, j = _pairs(n)
-            return np.minimum.reduce(np.hypot(x[:, j] - x[:, i], y[:, j] - y[:, i]), axis=1)
-        # (P, B) blocks of all pairs, robots along rows: contiguous slices instead of gathers,
-        # and reductions over rows (fast) instead of along a short last axis (slow)
-        xt, yt = np.ascontiguousarray(x.T), np.ascontiguousarray(y.T)
-        dx = np.concatenate([xt[k:] - xt[:-k] for k in range(1, n)])
-        dy = np.concatenate([yt[k:] - yt[:-k] for k in range(1, n)])
-        return _min_hypot(dx, dy)
-    best = np.full(B, np.inf)
-    order = np.argsort(x, axis=1) + (np.arange(B) * n)[:, None]
-    x, y = x.take(order), y.take(order)
-    for k in range(1, n):  # offsets in sorted order, not robots
-        dx = x[:, k:] - x[:, :-k]
-        if not (dx < best[:, None]).any():
-            break
-        best = np.minimum(best, np.minimum.reduce(np.hypot(dx, y[:, k:] - y[:, :-k]), axis=1))
-    return best
+    if present is None:
+        return _min_distance_kernel(pos, _NO_MASK, False)
+    return _min_distance_kernel(pos, present, True)
 
 
-def _min_hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """``np.minimum.reduce(np.hypot(dx, dy), axis=0)`` for (P, B) arrays, bit for bit, with
-    hypot (slow: ~13 ns) evaluated once per column instead of P times.
-
-    The pair with the smallest hypot has a squared distance dx² + dy² within a few ulps of the
-    smallest one (each is accurate to ~2 ulps), so only pairs within a 1e-12 relative margin of
-    the column minimum are candidates. With one candidate per column (the rule), hypot of that
-    pair is the answer; otherwise (near-equal pairs, or squares that under/overflow) hypot of
-    every pair settles it.
-    """
-    d2 = dx * dx + dy * dy
-    m2 = np.minimum.reduce(d2, axis=0)
-    cand = d2 <= m2 * (1.0 + 1e-12)
-    if not (np.count_nonzero(cand) == m2.size and m2.min() > 1e-280 and m2.max() < 1e280):
-        return np.minimum.reduce(np.hypot(dx, dy), axis=0)
-    # the candidate's (dx, dy) per column: the other entries are +0.0, and x + 0.0 is x (or +0.0
-    # for x = −0.0, which hypot does not see)
-    return np.hypot(np.where(cand, dx, 0.0).sum(axis=0), np.where(cand, dy, 0.0).sum(axis=0))
+@inline
+def _close_pairs_row(pos: np.ndarray, distance: float, present: np.ndarray, masked: bool,
+                     out: np.ndarray) -> None:
+    """d_ij < distance for each pair i < j (both present, if ``masked``), in ``np.triu_indices``
+    order, of one environment."""
+    n = pos.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            out[k] = (math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]) < distance
+                      and (not masked or (present[i] and present[j])))
+            k += 1
 
 
-_ALL_PAIRS_MAX_N = 24  # all n(n−1)/2 pairs beat the sweep's per-offset overhead up to about here
-
-
-@lru_cache(maxsize=64)
-def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    i, j = np.triu_indices(n, 1)
-    i.flags.writeable = False
-    j.flags.writeable = False
-    return i, j
+@kernel
+def _close_pairs_kernel(pos, distance, present, masked):  # pragma: no cover - compiled
+    B, n = pos.shape[0], pos.shape[1]
+    out = np.empty((B, n * (n - 1) // 2), dtype=np.bool_)
+    for b in prange(B):
+        _close_pairs_row(pos[b], distance, present[b if masked else 0], masked, out[b])
+    return out
 
 
 def close_pairs(pos: np.ndarray, distance: float, present: np.ndarray | None = None) -> np.ndarray:
@@ -120,16 +258,20 @@ def close_pairs(pos: np.ndarray, distance: float, present: np.ndarray | None = N
     only for the environments that need it (e.g. where ``min_pairwise_distance < distance``).
     ``present`` (B, n): pairs with a vanished robot never count.
     """
-    i, j = _pairs(pos.shape[-2])
-    diff = pos[..., i, :] - pos[..., j, :]
-    close = np.hypot(diff[..., 0], diff[..., 1]) < distance
-    return close if present is None else close & present[..., i] & present[..., j]
+    lead, n = pos.shape[:-2], pos.shape[-2]
+    p = pos.reshape(-1, n, 2)
+    if present is None:
+        out = _close_pairs_kernel(p, float(distance), _NO_MASK, False)
+    else:
+        out = _close_pairs_kernel(p, float(distance), np.broadcast_to(present, lead + (n,)).reshape(-1, n), True)
+    return out.reshape(lead + (n * (n - 1) // 2,))
 
 
+# ------------------------------------------------------------------ the team
 def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
                  tol_fine: float, alive: np.ndarray | None = None,
                  min_distance: np.ndarray | None = None) -> TeamMetrics:
-    """All of the per-instant quantities of docs/metrics.md.
+    """All of the per-instant quantities of docs/metrics.md (``_team_row`` per environment).
 
     With failures, ``alive`` (B, n) marks the team that must form: errors are taken over alive
     robots only, against 2π/n_alive, and "all in range" means every alive robot (docs/world_models.md).
@@ -137,30 +279,37 @@ def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
     resolution); None: computed from ``pos`` at this instant.
     """
     md = min_pairwise_distance(pos) if min_distance is None else min_distance
-    if alive is not None and not alive.all():
-        return _team_metrics_alive(m, alive, tol, tol_fine, md)
-    e_psi = spacing_error(m, n_agents)
-    e_y = row_reduce(np.maximum, np.abs(m.y_e))
-    e_th = row_reduce(np.maximum, np.abs(m.theta_e))
-    allin = row_reduce(np.logical_and, m.in_range)
-    # formation_holds for both tolerances from one worst error: all three below tol ⇔ the
-    # largest is (the errors are never NaN).
-    worst = np.maximum(np.maximum(e_psi, e_y), e_th)
-    return TeamMetrics(e_psi, e_y, e_th, allin, allin & (worst < tol), allin & (worst < tol_fine), md)
+    sep = m.sep
+    F, Bo = _team_kernel(sep.psi_minus, sep.has_neighbour, m.in_range, m.y_e, m.theta_e,
+                         _NO_MASK if alive is None else alive, alive is not None, int(n_agents), float(tol),
+                         float(tol_fine))
+    return TeamMetrics(F[0], F[1], F[2], Bo[0], Bo[1], Bo[2], md)
 
 
-def _team_metrics_alive(m: Measurements, alive: np.ndarray, tol: float, tol_fine: float,
-                        md: np.ndarray) -> TeamMetrics:
-    """``team_metrics`` over the alive robots of each environment (spacing 2π/n_alive)."""
-    n_alive = alive.sum(axis=1)
-    inr = m.in_range & alive
-    err = np.abs(effective_psi_minus(m) - 2.0 * np.pi / np.maximum(n_alive, 1)[:, None])
-    e_psi = np.where(inr.any(axis=1), np.where(inr, err, 0.0).max(axis=1), 2.0 * np.pi)
-    e_y = np.where(alive, np.abs(m.y_e), 0.0).max(axis=1)
-    e_th = np.where(alive, np.abs(m.theta_e), 0.0).max(axis=1)
-    allin = (inr == alive).all(axis=1) & (n_alive > 0)
-    worst = np.maximum(np.maximum(e_psi, e_y), e_th)
-    return TeamMetrics(e_psi, e_y, e_th, allin, allin & (worst < tol), allin & (worst < tol_fine), md)
+# ------------------------------------------------------------------ θ_e in the target's frame
+@inline
+def _target_frame_heading_error_row(phi: np.ndarray, theta_e: np.ndarray, heading: np.ndarray, speed: np.ndarray,
+                                    vx: float, vy: float, out: np.ndarray) -> None:
+    """θ_e in the target's frame, one environment: wrap(atan2(w) − (φ_i − π/2)) with the
+    relative velocity w = v_i·(cos θ_i, sin θ_i) − v_T; the heading-based θ_e where v_T = 0 or w = 0."""
+    still = vx == 0.0 and vy == 0.0
+    for i in range(phi.shape[0]):
+        wx = speed[i] * math.cos(heading[i]) - vx
+        wy = speed[i] * math.sin(heading[i]) - vy
+        if still or (wx == 0.0 and wy == 0.0):
+            out[i] = theta_e[i]
+        else:
+            out[i] = wrap(math.atan2(wy, wx) - (phi[i] - 0.5 * PI))
+
+
+@kernel
+def _target_frame_kernel(phi, theta_e, heading, speed, target_vel):  # pragma: no cover - compiled
+    B, n = phi.shape
+    out = np.empty((B, n))
+    for b in prange(B):
+        _target_frame_heading_error_row(phi[b], theta_e[b], heading[b], speed[b], target_vel[b, 0],
+                                        target_vel[b, 1], out[b])
+    return out
 
 
 def target_frame_heading_error(m: Measurements, heading: np.ndarray, speed: np.ndarray,
@@ -173,11 +322,10 @@ def target_frame_heading_error(m: Measurements, heading: np.ndarray, speed: np.n
     """
     if not target_vel.any():
         return m.theta_e
-    wx = speed * np.cos(heading) - target_vel[:, None, 0]
-    wy = speed * np.sin(heading) - target_vel[:, None, 1]
-    rel = wrap_angle(np.arctan2(wy, wx) - (m.phi - 0.5 * np.pi))
-    still = (target_vel[:, 0] == 0.0) & (target_vel[:, 1] == 0.0)
-    return np.where(still[:, None] | ((wx == 0.0) & (wy == 0.0)), m.theta_e, rel)
+    speed = np.asarray(speed, dtype=np.float64)
+    if speed.shape != m.phi.shape:
+        speed = np.broadcast_to(speed, m.phi.shape)
+    return _target_frame_kernel(m.phi, m.theta_e, heading, speed, target_vel)
 
 
 def convergence_time(holds: np.ndarray, times: np.ndarray) -> np.ndarray:

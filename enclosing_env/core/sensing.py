@@ -8,25 +8,34 @@ policies, the metrics and the plots:
 * ``range_flags``      — in D0 (d ≤ 2R) and in range (r0 ≤ d ≤ 2R)
 * ``separation_angles``— ψ⁻_i, ψ⁺_i, next- and pre-neighbour, among the *other* robots in range
 * ``relay``            — for robots that do not sense the target (finite sensing radius)
+* ``nearest_robot``, ``neighbour_offsets`` — the other robots a robot measures
 * ``sense``            — all of the above as one ``Measurements`` record
 
 All arrays have a leading batch axis (B, n, …).
+
+Every quantity is written once, as a compiled loop over the robots of one environment in the
+paper's symbols (the ``_…_row`` functions, or a scalar function for a per-robot quantity such as
+``_geometry``). A ``@kernel`` loops over environments calling it, and the public function
+allocates the outputs and calls the kernel once. The row functions take arrays and scalars only
+and write into the output rows they are given (scratch rows, where they need them, are passed
+in), so a fused step kernel can call them directly.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from ._fastops import mod_2pi_near, mod_2pi_small, row_count
-from .dynamics import TWO_PI, wrap_angle
+from .jit import TWO_PI, angle_mod_2pi_s, inline, kernel, prange, wrap
 
 
 def angle_mod_2pi(a: np.ndarray) -> np.ndarray:
-    """a mod 2π in [0, 2π); a floating-point result of exactly 2π maps to 0 (docs/model.md §2)."""
+    """a mod 2π in [0, 2π); a floating-point result of exactly 2π maps to 0 (docs/model.md §2).
+    The array form of ``jit.angle_mod_2pi_s`` (the same bits)."""
     r = np.mod(a, TWO_PI)
     return np.where(r >= TWO_PI, 0.0, r)
 
@@ -39,6 +48,71 @@ def target_xy(target: Any) -> tuple[Any, Any]:
     return target[0], target[1]
 
 
+@lru_cache(maxsize=64)
+def _fixed_target(x: float, y: float) -> np.ndarray:
+    t = np.array([[x, y]], dtype=np.float64)
+    t.flags.writeable = False
+    return t
+
+
+def _target_array(target: Any) -> np.ndarray:
+    """``target`` as a (1, 2) or (B, 2) float64 array: row b (or row 0 for every b) is z0."""
+    if isinstance(target, np.ndarray) and target.ndim == 2:
+        return target if target.dtype == np.float64 else target.astype(np.float64)
+    try:
+        return _fixed_target(float(target[0]), float(target[1]))
+    except TypeError:  # array-valued coordinates: broadcast against the batch
+        return np.ascontiguousarray(np.stack(np.broadcast_arrays(np.asarray(target[0], np.float64).ravel(),
+                                                                 np.asarray(target[1], np.float64).ravel()), -1))
+
+
+# The empty mask passed where no mask applies (``masked`` False: every robot counts).
+_NO_MASK = np.ones((1, 0), dtype=np.bool_)
+_NO_MASK.flags.writeable = False
+
+
+def _mask(mask: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    if mask is None:
+        return _NO_MASK, False
+    return mask, True
+
+
+# ------------------------------------------------------------------ target geometry
+@inline
+def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[float, float, float]:
+    """φ_i = atan2(y − z0_y, x − z0_x), d_i0 and α_i0 = wrap(atan2(z0 − p_i) − θ_i) of one robot;
+    α = 0 at d_i0 = 0 (the bearing is undefined there)."""
+    dx = x - tx
+    dy = y - ty
+    d = math.hypot(dx, dy)
+    phi = math.atan2(dy, dx)
+    alpha = wrap(math.atan2(-dy, -dx) - theta)
+    if not d > 0.0:
+        alpha = 0.0
+    return phi, d, alpha
+
+
+@inline
+def _geometry_row(q: np.ndarray, tx: float, ty: float, phi: np.ndarray, d: np.ndarray,
+                  alpha: np.ndarray) -> None:
+    """``_geometry`` for the robots q (n, 3) of one environment, into the rows φ, d, α."""
+    for i in range(q.shape[0]):
+        phi[i], d[i], alpha[i] = _geometry(q[i, 0], q[i, 1], q[i, 2], tx, ty)
+
+
+@kernel
+def _target_geometry_kernel(state, tgt):  # pragma: no cover - compiled
+    B, n = state.shape[0], state.shape[1]
+    phi = np.empty((B, n))
+    d = np.empty((B, n))
+    alpha = np.empty((B, n))
+    moving = tgt.shape[0] == B and B > 1
+    for b in prange(B):
+        t = b if moving else 0
+        _geometry_row(state[b], tgt[t, 0], tgt[t, 1], phi[b], d[b], alpha[b])
+    return phi, d, alpha
+
+
 def target_geometry(state: np.ndarray, target: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Polar angle φ_i about the target, distance d_i0 and bearing α_i0 of the target.
 
@@ -46,32 +120,59 @@ def target_geometry(state: np.ndarray, target: Any) -> tuple[np.ndarray, np.ndar
     At d_i0 = 0 the bearing is undefined; it is defined as 0 (and φ as 0) so nothing is NaN.
     ``target``: (x, y), or (B, 2) for one target position per environment.
     """
-    tx, ty = target_xy(target)
-    dx = state[..., 0] - tx
-    dy = state[..., 1] - ty
-    d = np.hypot(dx, dy)
-    phi = np.arctan2(dy, dx)
-    alpha = wrap_angle(np.arctan2(-dy, -dx) - state[..., 2])
-    if not (d > 0.0).all():  # a robot on the target (rare): np.where is costly at large B
-        alpha = np.where(d > 0.0, alpha, 0.0)
-    return phi, d, alpha
+    return _target_geometry_kernel(state, _target_array(target))
+
+
+# ------------------------------------------------------------------ orbit errors, range flags
+@inline
+def _orbit_error(d: float, alpha: float, R: float) -> tuple[float, float]:
+    """y_e = d_i0 − R and θ_e = wrap(−α_i0 − π/2) of one robot."""
+    return d - R, wrap(-alpha - 0.5 * np.pi)
+
+
+@inline
+def _range_flag(d: float, R: float, r0: float) -> tuple[bool, bool]:
+    """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R) of one robot."""
+    in_d0 = d <= 2.0 * R
+    return in_d0, in_d0 and d >= r0
+
+
+@kernel
+def _orbit_errors_kernel(d, alpha, R, y_e, theta_e):  # pragma: no cover - compiled
+    for k in prange(d.shape[0]):
+        y_e[k], theta_e[k] = _orbit_error(d[k], alpha[k], R)
+
+
+@kernel
+def _range_flags_kernel(d, R, r0, in_d0, in_rng):  # pragma: no cover - compiled
+    for k in prange(d.shape[0]):
+        in_d0[k], in_rng[k] = _range_flag(d[k], R, r0)
 
 
 def orbit_errors(d: np.ndarray, alpha: np.ndarray, R: float) -> tuple[np.ndarray, np.ndarray]:
     """Reduced coordinates of Sec. 3.1: y_e = d_i0 − R, θ_e = wrap(−α_i0 − π/2) ∈ [−π, π).
 
     This equals the paper's piecewise formula and θ_i − (φ_i − π/2): θ_e = 0 is heading along
-    the clockwise tangent, θ_e = +π/2 heading radially outward.
+    the clockwise tangent, θ_e = +π/2 heading radially outward. Any (equal or broadcastable) shapes.
     """
-    return d - R, wrap_angle(-alpha - 0.5 * np.pi)
+    d = np.asarray(d, dtype=np.float64)
+    alpha = np.asarray(alpha, dtype=np.float64)
+    if d.shape != alpha.shape:
+        d, alpha = np.broadcast_arrays(d, alpha)
+    y_e, theta_e = np.empty(d.shape), np.empty(d.shape)
+    _orbit_errors_kernel(d.reshape(-1), alpha.reshape(-1), float(R), y_e.reshape(-1), theta_e.reshape(-1))
+    return y_e, theta_e
 
 
 def range_flags(d: np.ndarray, R: float, r0: float) -> tuple[np.ndarray, np.ndarray]:
-    """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R). D0 is closed; Z0 (d < r0) is open."""
-    in_d0 = d <= 2.0 * R
-    return in_d0, in_d0 & (d >= r0)
+    """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R). D0 is closed; Z0 (d < r0) is open. Any shape."""
+    d = np.asarray(d, dtype=np.float64)
+    in_d0, in_rng = np.empty(d.shape, dtype=np.bool_), np.empty(d.shape, dtype=np.bool_)
+    _range_flags_kernel(d.reshape(-1), float(R), float(r0), in_d0.reshape(-1), in_rng.reshape(-1))
+    return in_d0, in_rng
 
 
+# ------------------------------------------------------------------ separation angles ψ±
 @dataclass(frozen=True)
 class Separation:
     """ψ± and the neighbour relation (each (B, n)); unavailable entries are 0 / −1."""
@@ -83,134 +184,142 @@ class Separation:
     prev_idx: np.ndarray
 
 
+#: Up to this many robots an insertion sort; beyond, a merge sort (both stable).
+_INSERTION_MAX = 32
+
+
+@inline
+def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -> None:
+    """Sort the indices order[:m] by key[index], stably (equal keys keep their order), in place;
+    ``work``: scratch of at least m indices."""
+    if m <= _INSERTION_MAX:
+        for a in range(1, m):
+            o = order[a]
+            k = key[o]
+            c = a - 1
+            while c >= 0 and key[order[c]] > k:
+                order[c + 1] = order[c]
+                c -= 1
+            order[c + 1] = o
+        return
+    src, dst = order, work  # bottom-up merge sort, back and forth between order and work
+    in_order = True
+    width = 1
+    while width < m:
+        lo = 0
+        while lo < m:
+            mid = min(lo + width, m)
+            hi = min(lo + 2 * width, m)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if key[src[j]] < key[src[i]]:
+                    dst[k] = src[j]
+                    j += 1
+                else:
+                    dst[k] = src[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                dst[k] = src[i]
+                i += 1
+                k += 1
+            while j < hi:
+                dst[k] = src[j]
+                j += 1
+                k += 1
+            lo = hi
+        src, dst = dst, src
+        in_order = not in_order
+        width *= 2
+    if not in_order:
+        for a in range(m):
+            order[a] = work[a]
+
+
+@inline
+def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, psi_plus: np.ndarray,
+                    has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ang: np.ndarray, order: np.ndarray,
+                    work: np.ndarray) -> None:
+    """ψ⁻_i, ψ⁺_i, has-neighbour, N_i and P_i of one environment, among the robots with ``member``.
+
+    The rays ang_i = φ_i mod 2π of the members, sorted (stably: ties by robot index), form runs
+    of equal angles. A robot whose run has others is tied: ψ⁻ = 0, its next-neighbour the run's
+    first robot (the first one's: the second). Otherwise N_i is the first robot of the next run
+    (cyclically) and ψ⁻_i = (ang_N − ang_i) mod 2π. With two runs or more, P_i is the last robot
+    of the previous run and ψ⁺_i = (ang_i − ang_P) mod 2π; with one run (all on one ray) ψ⁺ = 0
+    and P_i is the tie partner. Rows of non-members: 0, False, −1.
+    Scratch: ``ang`` (n floats), ``order``, ``work`` (n indices each).
+    """
+    n = phi.shape[0]
+    m = 0
+    for i in range(n):
+        psi_minus[i] = 0.0
+        psi_plus[i] = 0.0
+        has[i] = False
+        nxt[i] = -1
+        prv[i] = -1
+        if member[i]:
+            ang[i] = angle_mod_2pi_s(phi[i])  # −π and π are the same ray
+            order[m] = i
+            m += 1
+    if m < 2:
+        return
+    _stable_sort(order, m, ang, work)
+    several_rays = ang[order[0]] != ang[order[m - 1]]
+    start = 0
+    while start < m:  # the run of equal rays at sorted places start..end
+        end = start
+        while end + 1 < m and ang[order[end + 1]] == ang[order[start]]:
+            end += 1
+        after = order[end + 1] if end + 1 < m else order[0]
+        before = order[start - 1] if start >= 1 else order[m - 1]
+        for p in range(start, end + 1):
+            i = order[p]
+            has[i] = True
+            if end > start:  # tied: a robot on the same ray is the next-neighbour, ψ⁻ = 0
+                partner = order[start + 1] if p == start else order[start]
+                nxt[i] = partner
+                if not several_rays:
+                    prv[i] = partner
+            else:
+                nxt[i] = after
+                psi_minus[i] = angle_mod_2pi_s(ang[after] - ang[i])
+            if several_rays:
+                prv[i] = before
+                psi_plus[i] = angle_mod_2pi_s(ang[i] - ang[before])
+        start = end + 1
+
+
+@kernel
+def _separation_kernel(phi, member):  # pragma: no cover - compiled
+    B, n = phi.shape
+    psi_minus = np.empty((B, n))
+    psi_plus = np.empty((B, n))
+    has = np.empty((B, n), dtype=np.bool_)
+    nxt = np.empty((B, n), dtype=np.int64)
+    prv = np.empty((B, n), dtype=np.int64)
+    ang = np.empty((B, n))
+    order = np.empty((B, n), dtype=np.int64)
+    work = np.empty((B, n), dtype=np.int64)
+    for b in prange(B):
+        _separation_row(phi[b], member[b], psi_minus[b], psi_plus[b], has[b], nxt[b], prv[b],
+                        ang[b], order[b], work[b])
+    return psi_minus, psi_plus, has, nxt, prv
+
+
 def separation_angles(phi: np.ndarray, in_range: np.ndarray) -> Separation:
     """ψ⁻_i = min_j ψ_ij and ψ⁺_i = (2π − max_j ψ_ij) mod 2π over the other robots j in range.
 
     ψ_ij = (φ_j − φ_i) mod 2π. Computed for robots in range only (elsewhere 0, flag False,
-    index −1). O(n log n) by sorting the angles, exact under ties: a robot sharing its ray with
-    another has ψ⁻ = 0 (that robot is its next-neighbour); its ψ⁺ is the gap back to the nearest
-    distinct ray clockwise, or 0 when every robot in range is on its ray.
-
-    Without ties (the usual case) each robot's neighbours are its sorted neighbours, found
-    through its rank in the sorted order; with ties the run-aware ``_separation_general`` is used.
-    Both compute every gap from the same two angles, so their results are identical.
+    index −1). O(n log n) by sorting the angles in each environment (``_separation_row``), exact
+    under ties: a robot sharing its ray with another has ψ⁻ = 0 (that robot is its
+    next-neighbour); its ψ⁺ is the gap back to the nearest distinct ray clockwise, or 0 when
+    every robot in range is on its ray.
     """
-    B, n = phi.shape
-    ang = _angle_mod_2pi_fast(phi)  # rays as numbers in [0, 2π): −π and π are the same ray
-    offs, pos, sentinel = _sort_helpers(B, n)
-    everyone = n > 1 and bool(in_range.all())
-    # Robots out of range sort last behind distinct sentinels > 2π, so equal neighbours in the
-    # sorted keys are exactly ties between robots in range.
-    key = ang if everyone else np.where(in_range, ang, sentinel)
-    order = np.argsort(key, axis=1, kind="stable")
-    forder = order + offs if B > 1 else order  # flat indices of the sorted elements
-    s = key.take(forder)
-    if n > 1 and (s[:, 1:] == s[:, :-1]).any():
-        return _separation_general(phi, in_range)
-    flat = (lambda idx: idx + offs) if B > 1 else (lambda idx: idx)  # row index → flat index
-    rank = np.empty(B * n, dtype=np.intp)
-    rank[forder.ravel()] = pos
-    rank = rank.reshape(B, n)  # each robot's place in sorted order
-    if everyone:  # all in range (the usual case near the orbit): cyclic neighbours, no masks
-        succ, pred = _cyclic(B, n)
-        at = flat(rank)
-        gap = _wrap_gap(s.take(succ) - s)  # sorted place p: gap to the ray at p + 1
-        return Separation(gap.take(at), gap.take(pred).take(at), in_range.copy(),
-                          order.take(succ).take(at), order.take(pred).take(at))
-    m = row_count(in_range)[:, None]  # robots in range per environment
-    # next-neighbour: the following robot in sorted order (the first after the last in range)
-    nxt = rank + 1
-    nxt = order.take(flat(np.where(nxt < m, nxt, 0)))
-    prv = order.take(flat(np.where(rank >= 1, rank - 1, np.maximum(m, 1) - 1)))
-    gap_next = _wrap_gap(ang.take(flat(nxt)) - ang)
-    # Without ties i is its pre-neighbour's next-neighbour: ψ⁺_i is that robot's gap_next, the
-    # very same difference of the same two angles.
-    gap_prev = gap_next.take(flat(prv))
-    has = in_range & (m >= 2)
-    return Separation(np.where(has, gap_next, 0.0), np.where(has, gap_prev, 0.0), has,
-                      np.where(has, nxt, -1), np.where(has, prv, -1))
+    return Separation(*_separation_kernel(phi, in_range))
 
 
-@lru_cache(maxsize=64)
-def _cyclic(B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat indices of the next and previous place, cyclically, in each row of (B, n)."""
-    offs = (np.arange(B, dtype=np.intp) * n)[:, None]
-    succ = (np.arange(1, n + 1, dtype=np.intp) % n) + offs
-    pred = (np.arange(-1, n - 1, dtype=np.intp) % n) + offs
-    succ.flags.writeable = False
-    pred.flags.writeable = False
-    return succ, pred
-
-
-@lru_cache(maxsize=64)
-def _sort_helpers(B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row offsets for flat gathers (B, 1), ranks 0..n−1 per row (B·n,), out-of-range keys (n,)."""
-    offs = (np.arange(B, dtype=np.intp) * n)[:, None]
-    pos = np.tile(np.arange(n, dtype=np.intp), B)
-    sentinel = 8.0 + np.arange(n, dtype=np.float64)
-    for a in (offs, pos, sentinel):
-        a.flags.writeable = False
-    return offs, pos, sentinel
-
-
-def _angle_mod_2pi_fast(a: np.ndarray) -> np.ndarray:
-    """``angle_mod_2pi`` bit for bit, via the range-checked fast remainder."""
-    r = mod_2pi_near(a) if a.dtype == np.float64 else np.mod(a, TWO_PI)
-    return np.where(r >= TWO_PI, 0.0, r)
-
-
-def _wrap_gap(a: np.ndarray) -> np.ndarray:
-    """``angle_mod_2pi`` of a difference of two angles in [0, 2π) (so a ∈ (−2π, 2π))."""
-    r = mod_2pi_small(a)
-    return np.where(r >= TWO_PI, 0.0, r)
-
-
-def _separation_general(phi: np.ndarray, in_range: np.ndarray) -> Separation:
-    """``separation_angles`` for any input, ties included: runs of equal angles in sorted order."""
-    B, n = phi.shape
-    ang = angle_mod_2pi(phi)  # rays as numbers in [0, 2π): −π and π are the same ray
-    key = np.where(in_range, ang, np.inf)
-    order = np.argsort(key, axis=1, kind="stable")
-    s = np.take_along_axis(key, order, axis=1)
-    m = in_range.sum(axis=1, keepdims=True)  # robots in range per environment
-    pos = np.broadcast_to(np.arange(n), (B, n))
-    valid = pos < m
-
-    new_run = np.ones((B, n), dtype=bool)
-    new_run[:, 1:] = s[:, 1:] != s[:, :-1]
-    is_last = np.ones((B, n), dtype=bool)
-    is_last[:, :-1] = new_run[:, 1:]
-    run_start = np.maximum.accumulate(np.where(new_run, pos, 0), axis=1)
-    run_end = np.minimum.accumulate(np.where(is_last, pos, n)[:, ::-1], axis=1)[:, ::-1]
-    tied = run_end > run_start
-    n_runs = (new_run & valid).sum(axis=1, keepdims=True)
-
-    mm = np.maximum(m, 1)
-    next_pos = np.where(run_end + 1 < m, run_end + 1, 0)
-    prev_pos = np.where(run_start >= 1, run_start - 1, mm - 1)
-    s_fin = np.where(valid, s, 0.0)
-    gap_next = angle_mod_2pi(np.take_along_axis(s_fin, next_pos, axis=1) - s_fin)
-    gap_prev = angle_mod_2pi(s_fin - np.take_along_axis(s_fin, prev_pos, axis=1))
-
-    has = valid & (m >= 2)
-    psi_minus = np.where(has & ~tied, gap_next, 0.0)
-    psi_plus = np.where(has & (n_runs >= 2), gap_prev, 0.0)
-    # A tie partner (another robot of the same run) is the next-neighbour; with one ray only,
-    # it is the pre-neighbour too.
-    partner = np.where(pos == run_start, run_start + 1, run_start)
-    nxt = np.where(tied, partner, next_pos)
-    prv = np.where(n_runs >= 2, prev_pos, partner)
-    nxt_idx = np.where(has, np.take_along_axis(order, np.minimum(nxt, n - 1), axis=1), -1)
-    prv_idx = np.where(has, np.take_along_axis(order, np.minimum(prv, n - 1), axis=1), -1)
-
-    def unsort(v: np.ndarray) -> np.ndarray:
-        out = np.empty_like(v)
-        np.put_along_axis(out, order, v, axis=1)
-        return out
-
-    return Separation(unsort(psi_minus), unsort(psi_plus), unsort(has), unsort(nxt_idx), unsort(prv_idx))
-
-
+# ------------------------------------------------------------------ relay
 @dataclass(frozen=True)
 class Relay:
     """What a robot that does not sense the target follows (each (B, n)).
@@ -225,16 +334,89 @@ class Relay:
     bearing: np.ndarray
 
 
-def _pairwise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets p_j − p_i (B, i, j, 2) and distances d_ij (B, i, j) between robots."""
-    diff = p[:, None, :, :] - p[:, :, None, :]
-    return diff, np.hypot(diff[..., 0], diff[..., 1])
+@inline
+def _bearing(q: np.ndarray, i: int, j: int) -> float:
+    """α_ij: bearing of robot j in robot i's frame (Fig. 1), in [−π, π)."""
+    return wrap(math.atan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0]) - q[i, 2])
 
 
-def _bearing_of(state: np.ndarray, diff: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """α_ij: bearing of robot j[b, i] in robot i's frame (Fig. 1), in [−π, π)."""
-    dxy = np.take_along_axis(diff, j[..., None, None].repeat(2, axis=3), axis=2)[:, :, 0, :]
-    return wrap_angle(np.arctan2(dxy[..., 1], dxy[..., 0]) - state[..., 2])
+@inline
+def _distance(q: np.ndarray, i: int, j: int) -> float:
+    """d_ij = |p_j − p_i| (the same bits either way round: IEEE subtraction is sign-symmetric)."""
+    return math.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
+
+
+@inline
+def _relay_row(q: np.ndarray, sensed: np.ndarray, member: np.ndarray, masked: bool, sensing_radius: float,
+               flag: np.ndarray, idx: np.ndarray, dist: np.ndarray, bearing: np.ndarray, hops: np.ndarray,
+               queue: np.ndarray) -> None:
+    """The relay of each robot of one environment that does not sense the target.
+
+    Robots i, j sense each other when d_ij ≤ sensing radius (members only, if ``masked``). Hops
+    h_j: 0 for the members that sense the target, else 1 + min over the sensed robots (a
+    breadth-first search from them). A member i that does not sense the target follows the
+    robot j it senses with h_j = h_i − 1 (the fewest hops); ties go to the nearest, then the
+    lowest index. Scratch: ``hops``, ``queue`` (n indices each).
+    """
+    n = q.shape[0]
+    head = 0
+    tail = 0
+    for i in range(n):
+        flag[i] = False
+        idx[i] = -1
+        dist[i] = 0.0
+        bearing[i] = 0.0
+        hops[i] = -1  # not reached
+        if sensed[i] and (not masked or member[i]):
+            hops[i] = 0
+            queue[tail] = i
+            tail += 1
+    if tail == n:
+        return
+    needed = False
+    for i in range(n):
+        if not sensed[i] and (not masked or member[i]):
+            needed = True
+    if not needed or tail == 0:
+        return
+    while head < tail:  # breadth-first from the robots that sense the target
+        j = queue[head]
+        head += 1
+        for i in range(n):
+            if hops[i] < 0 and i != j and (not masked or member[i]) and _distance(q, i, j) <= sensing_radius:
+                hops[i] = hops[j] + 1
+                queue[tail] = i
+                tail += 1
+    for i in range(n):
+        if hops[i] <= 0:  # senses the target, or no path to it (or not a member)
+            continue
+        best = np.inf
+        follow = -1
+        for j in range(n):
+            if j != i and hops[j] == hops[i] - 1:
+                d_ij = _distance(q, i, j)
+                if d_ij <= sensing_radius and d_ij < best:
+                    best = d_ij
+                    follow = j
+        flag[i] = True
+        idx[i] = follow
+        dist[i] = best
+        bearing[i] = _bearing(q, i, follow)
+
+
+@kernel
+def _relay_kernel(state, sensed, member, masked, sensing_radius):  # pragma: no cover - compiled
+    B, n = sensed.shape
+    flag = np.empty((B, n), dtype=np.bool_)
+    idx = np.empty((B, n), dtype=np.int64)
+    dist = np.empty((B, n))
+    bearing = np.empty((B, n))
+    hops = np.empty((B, n), dtype=np.int64)
+    queue = np.empty((B, n), dtype=np.int64)
+    for b in prange(B):
+        _relay_row(state[b], sensed[b], member[b if masked else 0], masked, sensing_radius,
+                   flag[b], idx[b], dist[b], bearing[b], hops[b], queue[b])
+    return flag, idx, dist, bearing
 
 
 def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float,
@@ -242,42 +424,15 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float,
     """Relay measurement for robots that do not sense the target (docs/model.md §4, the paper's Sec. 4).
 
     Robots sense each other within ``sensing_radius``. Hops h_j: 0 for robots that sense the
-    target, else 1 + min over sensed robots (breadth-first, one array pass per hop level).
-    A robot that does not sense the target follows the sensed robot with the fewest hops; ties go
-    to the nearest. ``members`` (B, n): the robots that take part (failed ones do not); None: all.
+    target, else 1 + min over sensed robots (breadth-first). A robot that does not sense the
+    target follows the sensed robot with the fewest hops; ties go to the nearest.
+    ``members`` (B, n): the robots that take part (failed ones do not); None: all.
     """
-    B, n, _ = state.shape
-    if members is not None:
-        target_sensed = target_sensed | ~members  # non-members need no relay and relay nothing
-    if target_sensed.all():  # nobody to relay (always so with unlimited sensing): cheap fills
-        none = np.empty((B, n), dtype=np.int64)
-        none.fill(-1)
-        return Relay(np.zeros((B, n), dtype=bool), none, np.zeros((B, n)), np.zeros((B, n)))
-    p = state[..., :2]
-    diff, dist = _pairwise(p)
-    adj = dist <= sensing_radius
-    adj[:, np.arange(n), np.arange(n)] = False
-    if members is not None:
-        adj &= members[:, None, :] & members[:, :, None]
-    hops = np.where(target_sensed if members is None else target_sensed & members, 0.0, np.inf)
-    for _ in range(n):  # hop levels (graph diameter), not robots
-        reach = np.min(np.where(adj, hops[:, None, :], np.inf), axis=2) + 1.0
-        new = np.minimum(hops, reach)
-        if np.array_equal(new, hops):
-            break
-        hops = new
-    cost = np.where(adj, hops[:, None, :], np.inf)
-    best = cost.min(axis=2, keepdims=True)
-    near = np.where((cost == best) & np.isfinite(best), dist, np.inf)
-    j = np.argmin(near, axis=2)
-    flag = ~target_sensed & np.isfinite(best[..., 0])
-    if members is not None:
-        flag &= members
-    dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
-    bearing = _bearing_of(state, diff, j)
-    return Relay(flag, np.where(flag, j, -1), np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
+    member, masked = _mask(members)
+    return Relay(*_relay_kernel(state, target_sensed, member, masked, float(sensing_radius)))
 
 
+# ------------------------------------------------------------------ nearest robot
 @dataclass(frozen=True)
 class Nearest:
     """The nearest other robot within the sensing radius, as robot i measures it (Fig. 1):
@@ -288,28 +443,63 @@ class Nearest:
     bearing: np.ndarray
 
 
+@inline
+def _nearest_row(q: np.ndarray, present: np.ndarray, masked: bool, sensing_radius: float, flag: np.ndarray,
+                 dist: np.ndarray, bearing: np.ndarray, nearest: np.ndarray) -> None:
+    """Each robot's nearest other robot j with d_ij ≤ sensing radius (present ones only, if
+    ``masked``; ties: the lowest index), its distance and bearing; one environment.
+    Each pair's distance is computed once. Scratch: ``nearest`` (n indices)."""
+    n = q.shape[0]
+    for i in range(n):
+        dist[i] = np.inf
+        nearest[i] = -1
+    for i in range(n):
+        if masked and not present[i]:
+            continue
+        for j in range(i + 1, n):  # each robot sees its candidates in increasing index order
+            if masked and not present[j]:
+                continue
+            d_ij = _distance(q, i, j)
+            if d_ij <= sensing_radius:
+                if d_ij < dist[i]:
+                    dist[i] = d_ij
+                    nearest[i] = j
+                if d_ij < dist[j]:
+                    dist[j] = d_ij
+                    nearest[j] = i
+    for i in range(n):
+        j = nearest[i]
+        flag[i] = j >= 0
+        if j >= 0:
+            bearing[i] = _bearing(q, i, j)
+        else:
+            dist[i] = 0.0
+            bearing[i] = 0.0
+
+
+@kernel
+def _nearest_kernel(state, present, masked, sensing_radius):  # pragma: no cover - compiled
+    B, n = state.shape[0], state.shape[1]
+    flag = np.empty((B, n), dtype=np.bool_)
+    dist = np.empty((B, n))
+    bearing = np.empty((B, n))
+    nearest = np.empty((B, n), dtype=np.int64)
+    for b in prange(B):
+        _nearest_row(state[b], present[b if masked else 0], masked, sensing_radius, flag[b], dist[b],
+                     bearing[b], nearest[b])
+    return flag, dist, bearing
+
+
 def nearest_robot(state: np.ndarray, sensing_radius: float = np.inf,
                   present: np.ndarray | None = None) -> Nearest:
     """Distance and bearing of each robot's nearest sensed robot. O(n²) pairs: computed only for
     the learner observation ``obs_mode="rl_nn"`` and the proximity reward, never by default.
     ``present`` (B, n): robots that physically exist (a vanished one is no obstacle); None: all."""
-    B, n, _ = state.shape
-    if n < 2:
-        z = np.zeros((B, n))
-        return Nearest(np.zeros((B, n), dtype=bool), z, z.copy())
-    p = state[..., :2]
-    diff, dist = _pairwise(p)
-    dist[:, np.arange(n), np.arange(n)] = np.inf
-    if present is not None:
-        dist = np.where(present[:, None, :] & present[:, :, None], dist, np.inf)
-    dist = np.where(dist <= sensing_radius, dist, np.inf)
-    j = np.argmin(dist, axis=2)
-    dj = np.take_along_axis(dist, j[..., None], axis=2)[..., 0]
-    flag = np.isfinite(dj)
-    bearing = _bearing_of(state, diff, j)
-    return Nearest(flag, np.where(flag, dj, 0.0), np.where(flag, bearing, 0.0))
+    mask, masked = _mask(present)
+    return Nearest(*_nearest_kernel(state, mask, masked, float(sensing_radius)))
 
 
+# ------------------------------------------------------------------ the two angular neighbours
 @dataclass(frozen=True)
 class Neighbours:
     """Distance d_ij and bearing α_ij (in robot i's frame, Fig. 1) of the two angular neighbours
@@ -322,20 +512,38 @@ class Neighbours:
     behind_bearing: np.ndarray
 
 
+@inline
+def _neighbours_row(q: np.ndarray, has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ahead_dist: np.ndarray,
+                    ahead_bearing: np.ndarray, behind_dist: np.ndarray, behind_bearing: np.ndarray) -> None:
+    """d and α of P_i (ahead) and N_i (behind) for each robot of one environment (0 without)."""
+    for i in range(q.shape[0]):
+        if has[i]:
+            ahead_dist[i] = _distance(q, i, prv[i])
+            ahead_bearing[i] = _bearing(q, i, prv[i])
+            behind_dist[i] = _distance(q, i, nxt[i])
+            behind_bearing[i] = _bearing(q, i, nxt[i])
+        else:
+            ahead_dist[i] = 0.0
+            ahead_bearing[i] = 0.0
+            behind_dist[i] = 0.0
+            behind_bearing[i] = 0.0
+
+
+@kernel
+def _neighbours_kernel(state, has, nxt, prv):  # pragma: no cover - compiled
+    B, n = has.shape
+    out = np.empty((4, B, n))
+    for b in prange(B):
+        _neighbours_row(state[b], has[b], nxt[b], prv[b], out[0, b], out[1, b], out[2, b], out[3, b])
+    return out
+
+
 def neighbour_offsets(state: np.ndarray, sep: Separation) -> Neighbours:
     """The measurements of the neighbours behind ψ±: O(n) gathers of the robots ``sep`` names."""
-    p, th = state[..., :2], state[..., 2]
-    out = []
-    for idx in (sep.prev_idx, sep.next_idx):
-        j = np.where(sep.has_neighbour, idx, 0)
-        other = np.take_along_axis(p, j[..., None].repeat(2, axis=2), axis=1)
-        dx, dy = other[..., 0] - p[..., 0], other[..., 1] - p[..., 1]
-        dist = np.where(sep.has_neighbour, np.hypot(dx, dy), 0.0)
-        bearing = np.where(sep.has_neighbour, wrap_angle(np.arctan2(dy, dx) - th), 0.0)
-        out += [dist, bearing]
-    return Neighbours(*out)
+    return Neighbours(*_neighbours_kernel(state, sep.has_neighbour, sep.next_idx, sep.prev_idx))
 
 
+# ------------------------------------------------------------------ everything at once
 @dataclass(frozen=True)
 class Measurements:
     """Everything a robot can measure, plus the truth the env and metrics use. Each (B, n)."""
@@ -366,6 +574,53 @@ class Measurements:
         return self.sep.has_neighbour
 
 
+# Planes of sense's output buffers.
+_F_PHI, _F_D, _F_ALPHA, _F_YE, _F_THE, _F_PSIM, _F_PSIP, _F_RD, _F_RB, _F_ND, _F_NB, _F_AD, _F_AB, _F_BD, _F_BB = \
+    range(15)
+_B_D0, _B_RNG, _B_SENSED, _B_HAS, _B_RELAY, _B_NEAR, _B_MEMBER = range(7)
+_I_NXT, _I_PRV, _I_RELAY, _I_ORDER, _I_WORK, _I_HOPS, _I_QUEUE, _I_NEAR = range(8)
+
+
+@inline
+def _sense_row(q: np.ndarray, tx: float, ty: float, R: float, r0: float, sensing_radius: float,
+               member: np.ndarray, masked: bool, present: np.ndarray, pmasked: bool, nearest: bool,
+               neighbours: bool, F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> None:
+    """``sense`` for one environment: the float planes F (15, n), boolean planes Bo (7, n) and
+    index planes I (8, n) of the output (see the ``_F_…``, ``_B_…``, ``_I_…`` plane numbers)."""
+    n = q.shape[0]
+    _geometry_row(q, tx, ty, F[_F_PHI], F[_F_D], F[_F_ALPHA])
+    sep_set = Bo[_B_MEMBER]
+    for i in range(n):
+        F[_F_YE, i], F[_F_THE, i] = _orbit_error(F[_F_D, i], F[_F_ALPHA, i], R)
+        Bo[_B_D0, i], Bo[_B_RNG, i] = _range_flag(F[_F_D, i], R, r0)
+        Bo[_B_SENSED, i] = F[_F_D, i] <= sensing_radius
+        sep_set[i] = Bo[_B_RNG, i] and (not masked or member[i])
+    # the angle scratch: the ψ⁻ plane of the nearest-robot block (written later, if at all)
+    _separation_row(F[_F_PHI], sep_set, F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV],
+                    F[_F_ND], I[_I_ORDER], I[_I_WORK])
+    _relay_row(q, Bo[_B_SENSED], member, masked, sensing_radius, Bo[_B_RELAY], I[_I_RELAY], F[_F_RD],
+               F[_F_RB], I[_I_HOPS], I[_I_QUEUE])
+    if nearest:
+        _nearest_row(q, present, pmasked, sensing_radius, Bo[_B_NEAR], F[_F_ND], F[_F_NB], I[_I_NEAR])
+    if neighbours:
+        _neighbours_row(q, Bo[_B_HAS], I[_I_NXT], I[_I_PRV], F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB])
+
+
+@kernel
+def _sense_kernel(state, tgt, R, r0, sensing_radius, member, masked, present, pmasked, nearest,
+                  neighbours):  # pragma: no cover - compiled
+    B, n = state.shape[0], state.shape[1]
+    F = np.empty((15, B, n))
+    Bo = np.empty((7, B, n), dtype=np.bool_)
+    I = np.empty((8, B, n), dtype=np.int64)
+    moving = tgt.shape[0] == B and B > 1
+    for b in prange(B):
+        t = b if moving else 0
+        _sense_row(state[b], tgt[t, 0], tgt[t, 1], R, r0, sensing_radius, member[b if masked else 0], masked,
+                   present[b if pmasked else 0], pmasked, nearest, neighbours, F[:, b], Bo[:, b], I[:, b])
+    return F, Bo, I
+
+
 def sense(state: np.ndarray, R: float, r0: float, target: Any,
           sensing_radius: float = np.inf, nearest: bool = False, members: np.ndarray | None = None,
           present: np.ndarray | None = None, neighbours: bool = False) -> Measurements:
@@ -376,14 +631,14 @@ def sense(state: np.ndarray, R: float, r0: float, target: Any,
     neighbour), ``present`` the ones that exist physically (obstacles for the nearest robot).
     None means every robot. Rows of non-members keep their own geometry (φ, d, α, …).
     ``neighbours``: also measure the two angular neighbours (``neighbour_offsets``).
+    One compiled pass (``_sense_row`` per environment).
     """
-    phi, d, alpha = target_geometry(state, target)
-    y_e, theta_e = orbit_errors(d, alpha, R)
-    in_d0, in_rng = range_flags(d, R, r0)
-    sensed = d <= sensing_radius
-    sep_set = in_rng if members is None else in_rng & members
-    sep = separation_angles(phi, sep_set)
-    return Measurements(phi, d, alpha, y_e, theta_e, in_d0, in_rng, sensed, sep,
-                        relay(state, sensed, sensing_radius, members),
-                        nearest_robot(state, sensing_radius, present) if nearest else None,
-                        neighbour_offsets(state, sep) if neighbours else None)
+    member, masked = _mask(members)
+    pres, pmasked = _mask(present)
+    F, Bo, I = _sense_kernel(state, _target_array(target), float(R), float(r0), float(sensing_radius),
+                             member, masked, pres, pmasked, bool(nearest), bool(neighbours))
+    sep = Separation(F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV])
+    return Measurements(F[_F_PHI], F[_F_D], F[_F_ALPHA], F[_F_YE], F[_F_THE], Bo[_B_D0], Bo[_B_RNG],
+                        Bo[_B_SENSED], sep, Relay(Bo[_B_RELAY], I[_I_RELAY], F[_F_RD], F[_F_RB]),
+                        Nearest(Bo[_B_NEAR], F[_F_ND], F[_F_NB]) if nearest else None,
+                        Neighbours(F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB]) if neighbours else None)
