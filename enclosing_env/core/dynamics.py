@@ -1,29 +1,111 @@
 """Unicycle kinematics, eq. (1): exact zero-order-hold integration and physical saturation.
 
 Arrays carry a leading batch axis: states (B, n, 3) = (x, y, θ), actions (B, n, 2) = (v, ω).
+
+Each quantity is one ``@inline`` function in the paper's symbols (``_arc``, ``_clip``), a
+``@kernel`` loop over environments calling it, and the public function that shapes the arrays
+and calls the kernel. The public functions broadcast like the numpy expressions they replace:
+the kernels take (L, B, n, …) arrays whose size-1 axes are broadcast inside the loop (``_at``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._fastops import SMALL, TWO_PI, mod_2pi_near
+from .jit import PI, TWO_PI, inline, kernel, prange, wrap
+
+__all__ = ["TWO_PI", "wrap_angle", "saturate", "saturate_to", "unicycle_step"]
 
 _EPS = float(np.finfo(np.float64).eps)  # np.sinc's stand-in for 0
 
 
+# ------------------------------------------------------------------ shared helpers
+@inline
+def _at(i: int, size: int) -> int:
+    """Index i along an axis of ``size`` under broadcasting (a size-1 axis repeats)."""
+    return i if size != 1 else 0
+
+
+@inline
+def _fmax(a: float, b: float) -> float:
+    """``np.maximum`` for two floats (NaN propagates; b when equal, as numpy returns)."""
+    return a if (a > b or a != a) else b
+
+
+@inline
+def _fmin(a: float, b: float) -> float:
+    """``np.minimum`` for two floats (NaN propagates; b when equal, as numpy returns)."""
+    return a if (a < b or a != a) else b
+
+
+def _lead(x: np.ndarray, nd: int) -> np.ndarray:
+    """``x`` as an ``nd``-dimensional view, size-1 axes prepended (broadcasting's alignment)."""
+    return x if x.ndim == nd else x.reshape((1,) * (nd - x.ndim) + x.shape)
+
+
+def _f64(x: object) -> np.ndarray:
+    return x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=np.float64)
+
+
+# ------------------------------------------------------------------ wrap
+@kernel
+def _wrap_kernel(a: np.ndarray, out: np.ndarray) -> None:
+    for i in prange(a.shape[0]):
+        out[i] = wrap(a[i])
+
+
 def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to [−π, π).
+    """Wrap angles to [−π, π) (float64, the shape of ``a``).
 
     The modulo can round a tiny negative input up to exactly π; that case is folded back to −π
     so that the half-open interval really holds.
     """
-    a = np.asarray(a)
-    if a.size <= SMALL or a.dtype != np.float64:
-        w = np.mod(a + np.pi, TWO_PI) - np.pi
-        return np.where(w >= np.pi, w - TWO_PI, w)
-    w = mod_2pi_near(a + np.pi) - np.pi
-    return w - TWO_PI * (w >= np.pi)  # w − 0.0 keeps w's bits, as np.where(…, w) did
+    a = _f64(a)
+    out = np.empty(a.shape)
+    _wrap_kernel(a.reshape(-1), out.reshape(-1))
+    return out
+
+
+# ------------------------------------------------------------------ saturation
+@inline
+def _clip(a: float, low: float, high: float) -> float:
+    """``np.minimum(np.maximum(a, low), high)``: the saturation of one command."""
+    return _fmin(_fmax(a, low), high)
+
+
+@kernel
+def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray,
+                     clipped: np.ndarray) -> None:
+    """out (L, B, n, c) = a clipped to [low, high], clipped (L, B, n): any component changed."""
+    L, B, n, c = out.shape
+    for b in prange(B):
+        for ell in range(L):
+            for i in range(n):
+                hit = False
+                for q in range(c):
+                    x = a[_at(ell, a.shape[0]), _at(b, a.shape[1]), _at(i, a.shape[2]), _at(q, a.shape[3])]
+                    lo = low[_at(ell, low.shape[0]), _at(b, low.shape[1]), _at(i, low.shape[2]), _at(q, low.shape[3])]
+                    hi = high[_at(ell, high.shape[0]), _at(b, high.shape[1]), _at(i, high.shape[2]),
+                              _at(q, high.shape[3])]
+                    y = _clip(x, lo, hi)
+                    out[ell, b, i, q] = y
+                    hit |= y != x
+                clipped[ell, b, i] = hit
+
+
+def _broadcast_shape(*shapes: tuple[int, ...]) -> tuple[int, ...]:
+    nd = max(len(s) for s in shapes)
+    out = []
+    for k in range(nd):
+        size = 1
+        for s in shapes:
+            j = k - nd + len(s)
+            if j >= 0 and s[j] != 1:
+                if size != 1 and s[j] != size:
+                    raise ValueError(f"operands could not be broadcast together with shapes {shapes}")
+                size = s[j]
+        out.append(size)
+    return tuple(out)
 
 
 def saturate(actions: np.ndarray, v_max: float, omega_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -36,31 +118,69 @@ def saturate(actions: np.ndarray, v_max: float, omega_max: float) -> tuple[np.nd
 
 
 def saturate_to(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``saturate`` with precomputed bounds (the step loop reuses them). minimum(maximum(·)) is
-    ``np.clip`` for finite input without its Python-level dispatch."""
-    clipped = np.minimum(np.maximum(actions, low), high)
-    if clipped.shape[-1] == 2:  # any(axis=-1) over a last axis of 2 is slow; compare the columns
-        return clipped, (clipped[..., 0] != actions[..., 0]) | (clipped[..., 1] != actions[..., 1])
-    return clipped, (clipped != actions).any(axis=-1)
+    """``saturate`` with precomputed bounds (the step loop reuses them), broadcasting like
+    ``np.minimum(np.maximum(actions, low), high)``."""
+    a, lo, hi = _f64(actions), _f64(low), _f64(high)
+    shape = _broadcast_shape(a.shape, lo.shape, hi.shape)
+    nd = len(shape)
+    if nd > 4:  # more than three leading axes: fold them (copies; no caller does this)
+        a, lo, hi = (np.broadcast_to(x, shape).reshape((-1,) + shape[-3:]) for x in (a, lo, hi))
+    out = np.empty(shape)
+    clipped = np.empty(shape[:-1], dtype=bool)
+    o4 = out.reshape((-1,) + shape[-3:]) if nd > 4 else _lead(out, 4)
+    _saturate_kernel(_lead(a, 4), _lead(lo, 4), _lead(hi, 4), o4, clipped.reshape(o4.shape[:3]))
+    return out, clipped
 
 
-def unicycle_step(state: np.ndarray, actions: np.ndarray, dt: float) -> np.ndarray:
+# ------------------------------------------------------------------ the arc
+@inline
+def _arc(x: float, y: float, th: float, v: float, w: float, tau: float) -> tuple[float, float, float]:
+    """One exact ZOH step of eq. (1) over τ: (x⁺, y⁺, θ⁺).
+
+    With h = ω·τ/2: x⁺ = x + v·τ·sinc(h)·cos(θ + h), y⁺ = y + v·τ·sinc(h)·sin(θ + h),
+    θ⁺ = wrap(θ + ω·τ); sinc(h) = sin(h)/h with h = π·(h/π), ε where h = 0 (np.sinc's
+    operations, so the bits are those of ``np.sinc(h / π)``).
+    """
+    h = 0.5 * tau * w
+    s = PI * (h / PI)
+    if s == 0.0:
+        s = _EPS
+    chord = v * tau * (np.sin(s) / s)
+    mid = th + h
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), wrap(th + w * tau)
+
+
+@kernel
+def _unicycle_kernel(s: np.ndarray, a: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
+    """out (L, B, n, 3): the arcs of states s (L, B, n, 3) under actions a (L, B, n, 2) over
+    τ (L, B, n); size-1 axes of the inputs broadcast."""
+    L, B, n = out.shape[0], out.shape[1], out.shape[2]
+    for b in prange(B):
+        bs, ba, bt = _at(b, s.shape[1]), _at(b, a.shape[1]), _at(b, tau.shape[1])
+        for ell in range(L):
+            ls, la, lt = _at(ell, s.shape[0]), _at(ell, a.shape[0]), _at(ell, tau.shape[0])
+            for i in range(n):
+                i_s, i_a = _at(i, s.shape[2]), _at(i, a.shape[2])
+                x, y, th = _arc(s[ls, bs, i_s, 0], s[ls, bs, i_s, 1], s[ls, bs, i_s, 2],
+                                a[la, ba, i_a, 0], a[la, ba, i_a, 1], tau[lt, bt, _at(i, tau.shape[2])])
+                out[ell, b, i, 0] = x
+                out[ell, b, i, 1] = y
+                out[ell, b, i, 2] = th
+
+
+def unicycle_step(state: np.ndarray, actions: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
     """One exact ZOH step of ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω (a circular arc; a segment if ω = 0).
 
-    With h = ω·dt/2: x⁺ = x + v·dt·sinc(h)·cos(θ + h), y⁺ = y + v·dt·sinc(h)·sin(θ + h),
-    θ⁺ = wrap(θ + ω·dt). ``np.sinc`` is the normalised sinc, hence the division by π.
+    ``state`` (…, 3), ``actions`` (…, 2), ``dt`` a number or an array of step lengths (…);
+    the leading axes broadcast. See ``_arc`` for the formula.
     """
-    th = state[..., 2]
-    v, w = actions[..., 0], actions[..., 1]
-    h = 0.5 * dt * w
-    # np.sinc(h / π) inlined (same operations: π·(h/π), ε where zero, sin(y)/y) without its
-    # Python wrapper, which dominates at B = 1.
-    y = np.pi * (h / np.pi)
-    y = np.where(y, y, _EPS)
-    chord = v * dt * (np.sin(y) / y)
-    mid = th + h
-    out = np.empty_like(state)
-    np.add(state[..., 0], chord * np.cos(mid), out=out[..., 0])
-    np.add(state[..., 1], chord * np.sin(mid), out=out[..., 1])
-    out[..., 2] = wrap_angle(th + w * dt)
+    s, a, tau = _f64(state), _f64(actions), _f64(dt)
+    shape = _broadcast_shape(s.shape[:-1], a.shape[:-1], tau.shape)
+    if len(shape) > 3:  # more than three leading axes: fold them (copies; no caller does this)
+        s = np.broadcast_to(s, shape + (3,)).reshape((-1,) + shape[-2:] + (3,))
+        a = np.broadcast_to(a, shape + (2,)).reshape((-1,) + shape[-2:] + (2,))
+        tau = np.broadcast_to(tau, shape).reshape((-1,) + shape[-2:])
+    out = np.empty(shape + (3,))
+    o4 = out.reshape((-1,) + shape[-2:] + (3,)) if len(shape) > 3 else _lead(out, 4)
+    _unicycle_kernel(_lead(s, 4), _lead(a, 4), _lead(tau, 3), o4)
     return out

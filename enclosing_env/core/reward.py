@@ -27,11 +27,11 @@ gradient near the orbit; without the speed floor, policies learn to park on the 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from .config import EnclosingConfig, RewardWeights
+from .dynamics import _fmax, _fmin
+from .jit import PI, TWO_PI, inline, kernel, prange
 from .sensing import Measurements
 
 REWARD_COMPONENTS: tuple[str, ...] = ("orbit", "heading", "spacing", "progress", "local_spacing",
@@ -41,9 +41,89 @@ FINE = 0.1  # about twice the success tolerance (baselines/README.md)
 PROX_FAR, PROX_SPAN = 0.3, 0.25  # proximity penalty: 0 beyond 0.3 m, −1 at 0.05 m and closer
 
 
+# The components of one robot, each −min(x/s, 1) written as max(x/(−s), −1) (negation is exact)
+# and −b as (−1.0 if b else −0.0): the bits of the formulas above.
+@inline
+def _psi_minus_eff(has: bool, psi_minus: float) -> float:
+    """ψ⁻ for metrics: the gap behind, or the whole circle 2π for a robot alone in range."""
+    return psi_minus if has else TWO_PI
+
+
+@inline
+def _robot_reward(y_e: float, theta_e: float, in_range: bool, has: bool, psi_minus: float, psi_plus: float,
+                  in_d0: bool, d: float, d_prev: float, v: float, nn_flag: bool, nn_dist: float, n_team: float,
+                  scalar_n: bool, R: float, r0: float, closing_scale: float, speed_ref: float):
+    """The REWARD_COMPONENTS of one robot, in that order (a 12-tuple). ``n_team``: the team size
+    (the config's n with ``scalar_n``, where n = 1 means no spacing term; else n_alive);
+    ``closing_scale`` = v̄·dt; without the nearest-robot measurement pass ``nn_flag`` False."""
+    ay, ath = abs(y_e), abs(theta_e)
+    out_val = -1.0 if n_team > 1 else 0.0  # out of range: no spacing to speak of for a robot alone
+    if scalar_n and n_team == 1:
+        spacing = 0.0
+    elif in_range:
+        spacing = _fmax(abs(_psi_minus_eff(has, psi_minus) - TWO_PI / n_team) / -PI, -1.0)
+    else:
+        spacing = out_val
+    adpsi = abs(psi_minus - psi_plus)
+    no_neighbour = 0.0 if in_range else out_val
+    was_out = d_prev > 2.0 * R
+    return (
+        _fmax(ay / -R, -1.0),                                                   # orbit
+        ath / -PI,                                                              # heading
+        spacing,                                                                # spacing
+        _fmin(_fmax((d_prev - d) / closing_scale, -1.0), 1.0) if was_out else 0.0,  # progress
+        _fmax(adpsi / -PI, -1.0) if has else no_neighbour,                      # local_spacing
+        _fmax(ay / -FINE, -1.0),                                                # fine_orbit
+        _fmax(ath / -FINE, -1.0),                                               # fine_heading
+        _fmax(adpsi / -FINE, -1.0) if has else no_neighbour,                    # fine_spacing
+        -_fmin(_fmax(1.0 - v / speed_ref, 0.0), 1.0),                           # speed
+        -0.0 if (was_out or in_d0) else -1.0,                                   # exit
+        -_fmin(_fmax((PROX_FAR - nn_dist) / PROX_SPAN, 0.0), 1.0) if nn_flag else 0.0,  # proximity
+        -1.0 if d < r0 else -0.0,                                               # z0
+    )
+
+
+@kernel
+def _reward_kernel(y_e, theta_e, in_range, has, psi_minus, psi_plus, in_d0, d, d_prev, v, nn_flag, nn_dist,
+                   use_nearest, alive, use_alive, n, R, r0, closing_scale, speed_ref, out):
+    """out (12, B, n): every robot's components (with ``use_alive``, failed robots get 0 and the
+    team is the alive robots)."""
+    B, N = d.shape
+    for b in prange(B):
+        n_team = float(n)
+        if use_alive:
+            count = 0
+            for i in range(N):
+                if alive[b, i]:
+                    count += 1
+            n_team = float(count)
+        for i in range(N):
+            if use_alive and not alive[b, i]:
+                for c in range(12):
+                    out[c, b, i] = 0.0
+                continue
+            r = _robot_reward(y_e[b, i], theta_e[b, i], in_range[b, i], has[b, i], psi_minus[b, i],
+                              psi_plus[b, i], in_d0[b, i], d[b, i], d_prev[b, i], v[b, i],
+                              use_nearest and nn_flag[b, i], nn_dist[b, i], n_team, not use_alive, R, r0,
+                              closing_scale, speed_ref)
+            for c in range(12):
+                out[c, b, i] = r[c]
+
+
+@kernel
+def _psi_eff_kernel(has, psi_minus, out):
+    B, N = out.shape
+    for b in prange(B):
+        for i in range(N):
+            out[b, i] = _psi_minus_eff(has[b, i], psi_minus[b, i])
+
+
 def effective_psi_minus(m: Measurements) -> np.ndarray:
     """ψ⁻ for metrics: the gap behind, or the whole circle 2π for a robot alone in range."""
-    return np.where(m.sep.has_neighbour, m.sep.psi_minus, 2.0 * np.pi)
+    sep = m.sep
+    out = np.empty(sep.psi_minus.shape)
+    _psi_eff_kernel(sep.has_neighbour, sep.psi_minus, out)
+    return out
 
 
 def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
@@ -53,60 +133,44 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
     With failures, ``alive`` (B, n) marks the robots still in the team: the spacing target is
     2π/n_alive and failed robots get 0 in every component.
     """
-    if alive is not None and not alive.all():
-        n_alive = alive.sum(axis=1, keepdims=True)
-        comps = _components(m, d_prev, v, config, n_alive)
-        return {k: np.where(alive, c, 0.0) for k, c in comps.items()}
-    return _components(m, d_prev, v, config, config.n_agents)
+    B, n = m.d.shape
+    out = np.empty((len(REWARD_COMPONENTS), B, n))
+    sep, nn = m.sep, m.nearest
+    use_alive = alive is not None and not alive.all()
+    _reward_kernel(m.y_e, m.theta_e, m.in_range, sep.has_neighbour, sep.psi_minus, sep.psi_plus, m.in_d0, m.d,
+                   np.asarray(d_prev, np.float64), np.asarray(v, np.float64),
+                   m.in_range if nn is None else nn.flag, m.d if nn is None else nn.dist, nn is not None,
+                   alive if use_alive else m.in_range, use_alive, config.n_agents, config.R, config.r0,
+                   config.v_max * config.dt, config.reward_weights.speed_ref, out)
+    return dict(zip(REWARD_COMPONENTS, out))
 
 
-def _components(m: Measurements, d_prev: np.ndarray, v: np.ndarray, config: EnclosingConfig,
-                n: Any) -> dict[str, np.ndarray]:
-    # Written for few passes, bit for bit equal to the formulas above: −min(x/s, 1) is computed
-    # as max(x/(−s), −1) (negation is exact), −b.astype(float) as where(b, −1.0, −0.0).
-    R = config.R
-    ay, ath = np.abs(m.y_e), np.abs(m.theta_e)
-    inr, has = m.in_range, m.sep.has_neighbour
-    # out of range there is no spacing to speak of for a robot alone (n = 1)
-    out_val = np.where(np.asarray(n) > 1, -1.0, 0.0) if isinstance(n, np.ndarray) else (-1.0 if n > 1 else 0.0)
-    if not isinstance(n, np.ndarray) and n == 1:
-        spacing = np.zeros_like(ay)
-    else:
-        err = np.maximum(np.abs(effective_psi_minus(m) - 2.0 * np.pi / n) / -np.pi, -1.0)
-        spacing = np.where(inr, err, out_val if isinstance(n, np.ndarray) else -1.0)
-    adpsi = np.abs(m.sep.psi_minus - m.sep.psi_plus)
-    no_neighbour = np.where(inr, 0.0, out_val)
-    local = np.where(has, np.maximum(adpsi / -np.pi, -1.0), no_neighbour)
-    fine_sp = np.where(has, np.maximum(adpsi / -FINE, -1.0), no_neighbour)
-    was_out = d_prev > 2.0 * R
-    # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi) for finite x, without its dispatch cost
-    closing = np.minimum(np.maximum((d_prev - m.d) / (config.v_max * config.dt), -1.0), 1.0)
-    return {
-        "orbit": np.maximum(ay / -R, -1.0),
-        "heading": ath / -np.pi,
-        "spacing": spacing,
-        "progress": np.where(was_out, closing, 0.0),
-        "local_spacing": local,
-        "fine_orbit": np.maximum(ay / -FINE, -1.0),
-        "fine_heading": np.maximum(ath / -FINE, -1.0),
-        "fine_spacing": fine_sp,
-        "speed": -np.minimum(np.maximum(1.0 - v / config.reward_weights.speed_ref, 0.0), 1.0),
-        "exit": np.where(was_out | m.in_d0, -0.0, -1.0),
-        # without the nearest-robot measurement (it was not asked for) the term is 0
-        "proximity": (np.zeros_like(ay) if m.nearest is None else np.where(
-            m.nearest.flag, -np.minimum(np.maximum((PROX_FAR - m.nearest.dist) / PROX_SPAN, 0.0), 1.0), 0.0)),
-        "z0": np.where(m.d < config.r0, -1.0, -0.0),
-    }
+@kernel
+def _total_kernel(terms, weights, out):
+    """out = Σ_k w_k·term_k in order (w·c is c itself when w = 1; the first term is added to 0.0,
+    as a zero-initialised sum did, which turns −0.0 into +0.0)."""
+    B, N = out.shape
+    for b in prange(B):
+        for i in range(N):
+            acc = 0.0
+            for k in range(len(terms)):
+                w = weights[k]
+                t = terms[k][b, i] if w == 1.0 else w * terms[k][b, i]
+                acc = t + 0.0 if k == 0 else acc + t
+            out[b, i] = acc
 
 
 def total_reward(components: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
     """Weighted sum of the components (zero weights skipped)."""
-    total: np.ndarray | None = None
-    for k in REWARD_COMPONENTS:
-        w = getattr(weights, k)
-        if w:
-            # w·c is c itself when w = 1 (bit for bit); the first term is added to 0.0 as the
-            # zero-initialised sum did (which turns −0.0 into +0.0).
-            term = components[k] if w == 1.0 else w * components[k]
-            total = term + 0.0 if total is None else np.add(total, term, out=total)
-    return np.zeros_like(components["orbit"]) if total is None else total
+    keys = [k for k in REWARD_COMPONENTS if getattr(weights, k)]
+    if not keys:
+        return np.zeros_like(components["orbit"])
+    terms = [np.asarray(components[k], np.float64) for k in keys]
+    shape = terms[0].shape
+    if len(shape) != 2 or any(t.shape != shape for t in terms):  # not (B, n): flatten the broadcast
+        shape = np.broadcast_shapes(*(t.shape for t in terms))
+        terms = [np.broadcast_to(t, shape).reshape(1, -1) for t in terms]
+    out = np.empty(shape)
+    _total_kernel(tuple(np.ascontiguousarray(t) for t in terms),
+                  np.array([float(getattr(weights, k)) for k in keys]), out.reshape(terms[0].shape))
+    return out
