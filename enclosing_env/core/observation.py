@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from ._fastops import SMALL
+from .dynamics import _clip, _fmax, _fmin
+from .jit import PI, TWO_PI, inline, kernel, prange, wrap
 from .sensing import Measurements
 
 RAW_FIELDS: tuple[str, ...] = (
@@ -129,85 +130,121 @@ def layout(obs_mode: str = "raw", sensing_radius: float = np.inf, extras: tuple[
     return ObsLayout(fields, tuple(float(v) for v in low), tuple(float(v) for v in high))
 
 
+_MODES = {"raw": 0, "sincos": 1, "rl": 2, "rl_nn": 3}
+_EXTRA_DIM = (0, len(SINCOS_FIELDS), len(RL_FIELDS), len(RL_FIELDS) + len(NN_FIELDS))
+_RAW, _RL = len(RAW_FIELDS), len(RL_FIELDS)
+_PSI_CAP = np.float32(2 * np.pi)  # float32 rounding can lift a value just below 2π onto it
+
+
+@inline
+def _rl_features(sensed: bool, d: float, alpha: float, has: bool, psi_minus: float, psi_plus: float,
+                 relay: bool, relay_bearing: float, R: float):
+    """The RL_FIELDS of one robot (a 14-tuple), from its raw observation's values (float32 in
+    the observation, hence computed here from those): y_e, θ_e from (d, α) as
+    ``sensing.orbit_errors``; unavailable values are 0."""
+    y_e = d - R if sensed else 0.0
+    th_e = wrap(-alpha - 0.5 * PI) if sensed else 0.0
+    dpsi = psi_minus - psi_plus if has else 0.0
+    return (
+        _clip(y_e / R, -1.0, 1.0), _clip(y_e / FINE_SCALE, -1.0, 1.0),
+        np.sin(th_e) if sensed else 0.0, np.cos(th_e) if sensed else 0.0,
+        _clip(th_e / FINE_SCALE, -1.0, 1.0), dpsi / (2.0 * PI), _clip(dpsi / FINE_SCALE, -1.0, 1.0),
+        np.log1p(_fmax(y_e, 0.0) / R) if sensed else 0.0,
+        np.sin(alpha) if sensed else 0.0, np.cos(alpha) if sensed else 0.0,
+        np.sin(relay_bearing) if relay else 0.0, np.cos(relay_bearing) if relay else 0.0,
+        1.0 if (sensed and d <= 2.0 * R) else 0.0,
+        # how far inside D0's edge, finely: the clipped y_e/R saturates exactly at that edge
+        _clip((2.0 * R - d) / FINE_SCALE, -1.0, 1.0) if sensed else -1.0,
+    )
+
+
+@inline
+def _robot_obs(o: np.ndarray, mode: int, R: float, in_range: bool, sensed: bool, d: float, alpha: float,
+               has: bool, psi_minus: float, psi_plus: float, relay: bool, relay_dist: float, relay_bearing: float,
+               nn_flag: bool, nn_dist: float, nn_bearing: float) -> None:
+    """One robot's observation into ``o`` (float32, the mode's width or more: the rest is left)."""
+    f32 = np.float32
+    o[0] = f32(1.0 if in_range else 0.0)
+    o[1] = f32(1.0 if sensed else 0.0)
+    o[2] = f32(d if sensed else 0.0)
+    o[3] = f32(alpha if sensed else 0.0)
+    o[4] = f32(1.0 if has else 0.0)
+    o[5] = f32(psi_minus)
+    o[6] = f32(psi_plus)
+    o[7] = f32(1.0 if relay else 0.0)
+    o[8] = f32(relay_dist)  # 0 when not relaying (Relay's convention)
+    o[9] = f32(relay_bearing)
+    if mode == 1:
+        o[10] = f32(np.sin(alpha) if sensed else 0.0)
+        o[11] = f32(np.cos(alpha) if sensed else 0.0)
+        o[12] = f32(np.sin(relay_bearing) if relay else 0.0)
+        o[13] = f32(np.cos(relay_bearing) if relay else 0.0)
+    elif mode >= 2:
+        feats = _rl_features(sensed, np.float64(o[2]), np.float64(o[3]), has, np.float64(o[5]), np.float64(o[6]), relay, np.float64(o[9]), R)
+        for k in range(14):
+            o[10 + k] = f32(feats[k])
+        if mode == 3:
+            o[24] = f32(_fmin(nn_dist / NN_SCALE, 1.0) if nn_flag else 1.0)
+            o[25] = f32(np.sin(nn_bearing) if nn_flag else 0.0)
+            o[26] = f32(np.cos(nn_bearing) if nn_flag else 0.0)
+    o[5] = _fmin(o[5], _PSI_CAP)
+    o[6] = _fmin(o[6], _PSI_CAP)
+
+
+@kernel
+def _obs_kernel(mode, R, in_range, sensed, d, alpha, has, psi_minus, psi_plus, relay, relay_dist, relay_bearing,
+                nn_flag, nn_dist, nn_bearing, out):
+    B, n = d.shape
+    for b in prange(B):
+        for i in range(n):
+            _robot_obs(out[b, i], mode, R, in_range[b, i], sensed[b, i], d[b, i], alpha[b, i], has[b, i],
+                       psi_minus[b, i], psi_plus[b, i], relay[b, i], relay_dist[b, i], relay_bearing[b, i],
+                       nn_flag[b, i], nn_dist[b, i], nn_bearing[b, i])
+
+
 def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0, pad: int = 0) -> np.ndarray:
     """Observation array (B, n, obs_dim), float32, from the measurements (R for ``"rl"``).
 
     ``pad`` zero columns are left at the end for the ``obs_extras`` groups (filled by the caller).
     """
     B, n = m.d.shape
-    extra = {"raw": (), "sincos": SINCOS_FIELDS, "rl": RL_FIELDS, "rl_nn": RL_FIELDS + NN_FIELDS}[obs_mode]
-    dim = len(RAW_FIELDS) + len(extra) + pad
-    # Large batches fill a field-major buffer through a (B, n, dim) view, so every field is one
-    # contiguous write, then copy it to the (B, n, dim) layout once; strided writes per field
-    # cost several times more. Small ones write in place (fewer numpy calls).
-    field_major = B * n > SMALL
-    if field_major:
-        obs = np.zeros((dim, B, n), dtype=np.float32).transpose(1, 2, 0)
+    mode = _MODES[obs_mode]
+    nn = m.nearest
+    if mode == 3 and nn is None:
+        raise ValueError("obs_mode='rl_nn' needs the nearest-robot measurement: sense(..., nearest=True)")
+    obs = np.zeros((B, n, _RAW + _EXTRA_DIM[mode] + pad), dtype=np.float32)
+    sep, rl = m.sep, m.relay
+    if nn is None:  # unused (mode < 3): any arrays of the right types
+        nn_flag, nn_dist, nn_bearing = m.in_range, m.d, m.d
     else:
-        obs = np.zeros((B, n, dim), dtype=np.float32)
-    sensed = m.target_sensed
-    obs[..., 0] = m.in_range
-    obs[..., 1] = sensed
-    everyone = sensed.all()  # always with unlimited sensing: no masking needed
-    obs[..., 2] = m.d if everyone else np.where(sensed, m.d, 0.0)
-    obs[..., 3] = m.alpha if everyone else np.where(sensed, m.alpha, 0.0)
-    obs[..., 4] = m.sep.has_neighbour
-    obs[..., 5] = m.sep.psi_minus
-    obs[..., 6] = m.sep.psi_plus
-    if m.relay.flag.any():  # otherwise the relay entries are 0, as allocated
-        obs[..., 7] = m.relay.flag
-        obs[..., 8] = m.relay.dist
-        obs[..., 9] = m.relay.bearing
-    if obs_mode == "sincos":
-        obs[..., 10] = np.where(sensed, np.sin(m.alpha), 0.0)
-        obs[..., 11] = np.where(sensed, np.cos(m.alpha), 0.0)
-        obs[..., 12] = np.where(m.relay.flag, np.sin(m.relay.bearing), 0.0)
-        obs[..., 13] = np.where(m.relay.flag, np.cos(m.relay.bearing), 0.0)
-    if obs_mode == "rl_nn":
-        if m.nearest is None:
-            raise ValueError("obs_mode='rl_nn' needs the nearest-robot measurement: sense(..., nearest=True)")
-        k = len(RAW_FIELDS) + len(RL_FIELDS)
-        nn = m.nearest
-        obs[..., k] = np.where(nn.flag, np.minimum(nn.dist / NN_SCALE, 1.0), 1.0)
-        obs[..., k + 1] = np.where(nn.flag, np.sin(nn.bearing), 0.0)
-        obs[..., k + 2] = np.where(nn.flag, np.cos(nn.bearing), 0.0)
-    if obs_mode in ("rl", "rl_nn"):
-        k = len(RAW_FIELDS)
-        rl_features(obs[..., :k], R, out=obs[..., k:k + len(RL_FIELDS)])
-    # float32 rounding can lift a value just below 2π (or π) onto the bound; keep it inside.
-    np.minimum(obs[..., 5:7], np.float32(2 * np.pi), out=obs[..., 5:7])
-    return np.ascontiguousarray(obs) if field_major else obs
+        nn_flag, nn_dist, nn_bearing = nn.flag, nn.dist, nn.bearing
+    _obs_kernel(mode, float(R), m.in_range, m.target_sensed, m.d, m.alpha, sep.has_neighbour, sep.psi_minus,
+                sep.psi_plus, rl.flag, rl.dist, rl.bearing, nn_flag, nn_dist, nn_bearing, obs)
+    return obs
+
+
+@kernel
+def _rl_kernel(raw, R, out):
+    M = raw.shape[0]
+    for b in prange(M):
+        r = raw[b]
+        feats = _rl_features(r[1] > 0, np.float64(r[2]), np.float64(r[3]), r[4] > 0, np.float64(r[5]), np.float64(r[6]), r[7] > 0,
+                             np.float64(r[9]), R)
+        for k in range(14):
+            out[b, k] = feats[k]
 
 
 def rl_features(raw: np.ndarray, R: float, out: np.ndarray | None = None) -> np.ndarray:
     """The ``RL_FIELDS`` from a raw observation (..., 10): a robot computes them itself.
 
-    y_e, θ_e come from ``orbit_errors`` (d, α) like everywhere else; unavailable values are 0.
+    y_e, θ_e as ``sensing.orbit_errors`` gives them from (d, α); unavailable values are 0.
+    Returns ``out`` (float32 (..., 14) unless given).
     """
-    from .sensing import orbit_errors
-
-    lay = layout("raw")
-    sensed = raw[..., lay["target_sensed"]] > 0
-    d = raw[..., lay["d_target"]].astype(np.float64)
-    y_e, th_e = orbit_errors(d, raw[..., lay["alpha_target"]].astype(np.float64), R)
-    y_e, th_e = np.where(sensed, y_e, 0.0), np.where(sensed, th_e, 0.0)
-    has = raw[..., lay["has_neighbour"]] > 0
-    dpsi = np.where(has, raw[..., lay["psi_minus"]].astype(np.float64) - raw[..., lay["psi_plus"]], 0.0)
-    alpha, rb = raw[..., lay["alpha_target"]], raw[..., lay["relay_bearing"]]
-    relay = raw[..., lay["relay_flag"]] > 0
-    feats = (
-        np.clip(y_e / R, -1, 1), np.clip(y_e / FINE_SCALE, -1, 1),
-        np.where(sensed, np.sin(th_e), 0.0), np.where(sensed, np.cos(th_e), 0.0),
-        np.clip(th_e / FINE_SCALE, -1, 1), dpsi / (2.0 * np.pi), np.clip(dpsi / FINE_SCALE, -1, 1),
-        np.where(sensed, np.log1p(np.maximum(y_e, 0.0) / R), 0.0),
-        np.where(sensed, np.sin(alpha), 0.0), np.where(sensed, np.cos(alpha), 0.0),
-        np.where(relay, np.sin(rb), 0.0), np.where(relay, np.cos(rb), 0.0),
-        (sensed & (d <= 2.0 * R)).astype(np.float64),
-        # how far inside D0's edge, finely: the clipped y_e/R saturates exactly at that edge
-        np.where(sensed, np.clip((2.0 * R - d) / FINE_SCALE, -1, 1), -1.0),
-    )
+    raw = np.asarray(raw)
     if out is None:
-        out = np.empty(raw.shape[:-1] + (len(RL_FIELDS),), dtype=np.float32)
-    for k, f in enumerate(feats):
-        out[..., k] = f
+        out = np.empty(raw.shape[:-1] + (_RL,), dtype=np.float32)
+    flat = np.ascontiguousarray(raw).reshape(-1, raw.shape[-1])
+    res = np.empty((flat.shape[0], _RL), dtype=out.dtype)
+    _rl_kernel(flat, float(R), res)
+    out[...] = res.reshape(out.shape)
     return out

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..dynamics import _at, _broadcast_shape, _f64, _lead
+from ..jit import inline, kernel, prange
 from ..validation import check_int, real_in, real_range
 
 
@@ -58,21 +60,73 @@ class ActuatorNoise:
         return self.noisy or self.delay > 0 or self.heterogeneous
 
 
+@inline
+def _bound(default: float, ranged: bool, low: float, high: float, u: float) -> float:
+    """One robot's bound: the config's, or low + (high − low)·u drawn in the range."""
+    return low + (high - low) * u if ranged else default
+
+
+@kernel
+def _bounds_kernel(u, defaults, ranged, low, high, out):
+    n = out.shape[0]
+    for i in prange(n):
+        for c in range(2):
+            out[i, c] = _bound(defaults[c], ranged[c], low[c], high[c], u[i, c])
+
+
 def draw_bounds(model: ActuatorNoise, v_max: float, omega_max: float, u: np.ndarray) -> np.ndarray:
     """Per-robot bounds (n, 2) from uniform draws ``u`` (n, 2) in [0, 1)."""
-    out = np.empty(u.shape)
-    for c, (rng, default) in enumerate(((model.v_max_range, v_max), (model.omega_max_range, omega_max))):
-        out[:, c] = default if rng is None else rng[0] + (rng[1] - rng[0]) * u[:, c]
+    ranges = (model.v_max_range, model.omega_max_range)
+    out = np.empty(np.shape(u))
+    _bounds_kernel(_f64(u), np.array([v_max, omega_max], dtype=np.float64),
+                   np.array([r is not None for r in ranges]),
+                   np.array([0.0 if r is None else r[0] for r in ranges]),
+                   np.array([0.0 if r is None else r[1] for r in ranges]), out)
     return out
+
+
+@kernel
+def _delay_kernel(queue, commands, out):
+    B, m = out.shape[0], out.shape[1]
+    for b in prange(B):
+        for j in range(m - 1):
+            out[b, j] = queue[b, j + 1]
+        out[b, m - 1] = commands[b]
 
 
 def delay_commands(queue: np.ndarray, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(applied now, new queue): ``queue`` (B, m, n, 2) holds the last m commands, oldest first."""
-    applied = queue[:, 0]
-    return applied, np.concatenate([queue[:, 1:], commands[:, None]], axis=1)
+    out = np.empty(queue.shape, dtype=np.result_type(queue, commands))
+    _delay_kernel(queue, commands, out)
+    return queue[:, 0], out
+
+
+@inline
+def _perturbed(a: float, sigma: float, xi: float) -> float:
+    """a·(1 + σ·ξ): a command under multiplicative noise."""
+    return a * (1.0 + sigma * xi)
+
+
+@kernel
+def _perturb_kernel(a, sigma, xi, out):
+    L, B, n, c = out.shape
+    for b in prange(B):
+        for ell in range(L):
+            for i in range(n):
+                for q in range(c):
+                    out[ell, b, i, q] = _perturbed(
+                        a[_at(ell, a.shape[0]), _at(b, a.shape[1]), _at(i, a.shape[2]), _at(q, a.shape[3])],
+                        sigma[q],
+                        xi[_at(ell, xi.shape[0]), _at(b, xi.shape[1]), _at(i, xi.shape[2]), _at(q, xi.shape[3])])
 
 
 def perturb(model: ActuatorNoise, actions: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Multiplicative noise: a·(1 + σ·ξ), ``xi`` (B, n, 2) standard normal."""
-    sigma = np.array([model.v, model.omega])
-    return actions * (1.0 + sigma * xi)
+    a, x = _f64(actions), _f64(xi)
+    shape = _broadcast_shape(a.shape, x.shape)
+    if len(shape) > 4 or shape[-1] != 2:
+        raise ValueError(f"perturb: actions and draws must broadcast to (..., 2) with at most three leading "
+                         f"axes; got {a.shape} and {x.shape}")
+    out = np.empty(shape)
+    _perturb_kernel(_lead(a, 4), np.array([model.v, model.omega]), _lead(x, 4), _lead(out, 4))
+    return out

@@ -26,8 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import TWO_PI, wrap_angle
-from ..sensing import Measurements, Nearest, Neighbours, Relay, Separation, orbit_errors, range_flags
+from ..dynamics import _clip, _fmax
+from ..jit import PI, TWO_PI, inline, kernel, prange, wrap
+from ..sensing import Measurements, Nearest, Neighbours, Relay, Separation
 from ..validation import real_in
 
 #: Columns of the per-step normal draws (fixed, so a stream's use never depends on the options).
@@ -61,6 +62,67 @@ class SensorNoise:
         return self.noisy or self.dropout > 0.0
 
 
+@inline
+def _noisy_distance(x: float, sigma_d: float, xi: float) -> float:
+    """A range reading: x + σ_d·ξ, floored at 0."""
+    return _fmax(x + sigma_d * xi, 0.0)
+
+
+@inline
+def _noisy_bearing(x: float, sigma_a: float, xi: float) -> float:
+    """A bearing reading: x + σ_α·ξ, wrapped to [−π, π)."""
+    return wrap(x + sigma_a * xi)
+
+
+@inline
+def _noisy_target(d: float, alpha: float, xi_d: float, xi_a: float, sigma_d: float, sigma_a: float, R: float,
+                  r0: float):
+    """The noisy target reading and what follows from it: (d̃, α̃, y_e, θ_e, in D0, in range),
+    y_e = d̃ − R, θ_e = wrap(−α̃ − π/2), in D0: d̃ ≤ 2R, in range: r0 ≤ d̃ ≤ 2R (as
+    ``sensing.orbit_errors`` and ``sensing.range_flags``)."""
+    dn = _noisy_distance(d, sigma_d, xi_d)
+    an = _noisy_bearing(alpha, sigma_a, xi_a)
+    in_d0 = dn <= 2.0 * R
+    return dn, an, dn - R, wrap(-an - 0.5 * PI), in_d0, in_d0 and dn >= r0
+
+
+@kernel
+def _noise_kernel(d, alpha, has, psi_minus, psi_plus, next_idx, prev_idx, relay, relay_dist, relay_bearing,
+                  nn_flag, nn_dist, nn_bearing, use_nearest, nb, use_neighbours, xi, sigma_d, sigma_a, sigma_psi,
+                  R, r0, sensing_radius, fout, bout, iout):
+    """fout (14, B, n): d, α, y_e, θ_e, ψ⁻, ψ⁺, relay distance and bearing, nearest distance and
+    bearing, then (in ``nb``'s order, 4 rows) the neighbours' readings; bout (3, B, n): in D0, in
+    range, has a neighbour; iout (2, B, n): next and previous neighbour."""
+    B, n = d.shape
+    for b in prange(B):
+        for i in range(n):
+            x = xi[b, i]
+            dn, an, y_e, th_e, in_d0, in_rng = _noisy_target(d[b, i], alpha[b, i], x[0], x[1], sigma_d, sigma_a,
+                                                             R, r0)
+            h = has[b, i] and in_rng
+            fout[0, b, i], fout[1, b, i], fout[2, b, i], fout[3, b, i] = dn, an, y_e, th_e
+            fout[4, b, i] = _clip(psi_minus[b, i] + sigma_psi * x[2], 0.0, TWO_PI) if h else 0.0
+            fout[5, b, i] = _clip(psi_plus[b, i] + sigma_psi * x[3], 0.0, TWO_PI) if h else 0.0
+            r = relay[b, i]
+            fout[6, b, i] = _clip(relay_dist[b, i] + sigma_d * x[4], 0.0, sensing_radius) if r else 0.0
+            fout[7, b, i] = _noisy_bearing(relay_bearing[b, i], sigma_a, x[5]) if r else 0.0
+            if use_nearest:
+                f = nn_flag[b, i]
+                fout[8, b, i] = _noisy_distance(nn_dist[b, i], sigma_d, x[6]) if f else 0.0
+                fout[9, b, i] = _noisy_bearing(nn_bearing[b, i], sigma_a, x[7]) if f else 0.0
+            if use_neighbours:
+                for c in range(4):
+                    if not h:
+                        fout[10 + c, b, i] = 0.0
+                    elif c % 2 == 0:
+                        fout[10 + c, b, i] = _noisy_distance(nb[c, b, i], sigma_d, x[8 + c])
+                    else:
+                        fout[10 + c, b, i] = _noisy_bearing(nb[c, b, i], sigma_a, x[8 + c])
+            bout[0, b, i], bout[1, b, i], bout[2, b, i] = in_d0, in_rng, h
+            iout[0, b, i] = next_idx[b, i] if h else -1
+            iout[1, b, i] = prev_idx[b, i] if h else -1
+
+
 def add_noise(noise: SensorNoise, m: Measurements, xi: np.ndarray, R: float, r0: float,
               sensing_radius: float = np.inf) -> Measurements:
     """The measurements robots observe: ``m`` with noise added. ``xi`` (B, n, 12): standard normal
@@ -68,34 +130,41 @@ def add_noise(noise: SensorNoise, m: Measurements, xi: np.ndarray, R: float, r0:
     within [0, sensing_radius] (a robot is relayed only while it is within range)."""
     if not noise.noisy:
         return m
-    sd, sa, sp = noise.d, noise.alpha, noise.psi
-    d = np.maximum(m.d + sd * xi[..., 0], 0.0)
-    alpha = wrap_angle(m.alpha + sa * xi[..., 1])
-    y_e, theta_e = orbit_errors(d, alpha, R)
-    in_d0, in_rng = range_flags(d, R, r0)
-    sep = m.sep
-    has = sep.has_neighbour & in_rng
-    psi_m = np.where(has, np.clip(sep.psi_minus + sp * xi[..., 2], 0.0, TWO_PI), 0.0)
-    psi_p = np.where(has, np.clip(sep.psi_plus + sp * xi[..., 3], 0.0, TWO_PI), 0.0)
-    new_sep = Separation(psi_m, psi_p, has, np.where(has, sep.next_idx, -1), np.where(has, sep.prev_idx, -1))
-    rl = m.relay
-    relay = Relay(rl.flag, rl.idx, np.where(rl.flag, np.clip(rl.dist + sd * xi[..., 4], 0.0, sensing_radius), 0.0),
-                  np.where(rl.flag, wrap_angle(rl.bearing + sa * xi[..., 5]), 0.0))
-    nearest = m.nearest
-    if nearest is not None:
-        nearest = Nearest(nearest.flag,
-                          np.where(nearest.flag, np.maximum(nearest.dist + sd * xi[..., 6], 0.0), 0.0),
-                          np.where(nearest.flag, wrap_angle(nearest.bearing + sa * xi[..., 7]), 0.0))
-    nb = m.neighbours
-    if nb is not None:
-        nb = Neighbours(*(np.where(has, np.maximum(x + sd * xi[..., c], 0.0) if c % 2 == 0 else
-                                   wrap_angle(x + sa * xi[..., c]), 0.0)
-                          for c, x in zip(range(8, 12), (nb.ahead_dist, nb.ahead_bearing, nb.behind_dist,
-                                                         nb.behind_bearing))))
-    return dataclasses.replace(m, d=d, alpha=alpha, y_e=y_e, theta_e=theta_e, in_d0=in_d0, in_range=in_rng,
-                               sep=new_sep, relay=relay, nearest=nearest, neighbours=nb)
+    B, n = m.d.shape
+    sep, rl, nn, nbr = m.sep, m.relay, m.nearest, m.neighbours
+    fout = np.empty((14, B, n))
+    bout = np.empty((3, B, n), dtype=bool)
+    iout = np.empty((2, B, n), dtype=sep.next_idx.dtype)
+    nb = (np.stack([nbr.ahead_dist, nbr.ahead_bearing, nbr.behind_dist, nbr.behind_bearing]) if nbr is not None
+          else fout[:4])
+    _noise_kernel(m.d, m.alpha, sep.has_neighbour, sep.psi_minus, sep.psi_plus, sep.next_idx, sep.prev_idx,
+                  rl.flag, rl.dist, rl.bearing, rl.flag if nn is None else nn.flag, m.d if nn is None else nn.dist,
+                  m.d if nn is None else nn.bearing, nn is not None, nb, nbr is not None,
+                  np.asarray(xi, dtype=np.float64), float(noise.d), float(noise.alpha), float(noise.psi), float(R),
+                  float(r0), float(sensing_radius), fout, bout, iout)
+    has = bout[2]
+    new_sep = Separation(fout[4], fout[5], has, iout[0], iout[1])
+    relay = Relay(rl.flag, rl.idx, fout[6], fout[7])
+    nearest = None if nn is None else Nearest(nn.flag, fout[8], fout[9])
+    nb_out = None if nbr is None else Neighbours(fout[10], fout[11], fout[12], fout[13])
+    return dataclasses.replace(m, d=fout[0], alpha=fout[1], y_e=fout[2], theta_e=fout[3], in_d0=bout[0],
+                               in_range=bout[1], sep=new_sep, relay=relay, nearest=nearest, neighbours=nb_out)
+
+
+@kernel
+def _hold_kernel(fresh, new, last, out):
+    B, n, c = out.shape
+    for b in prange(B):
+        for i in range(n):
+            src = new if fresh[b, i] else last
+            for q in range(c):
+                out[b, i, q] = src[b, i, q]
 
 
 def hold(fresh: np.ndarray, new: np.ndarray, last: np.ndarray) -> np.ndarray:
     """Dropout: ``new`` rows where a fresh reading arrived (``fresh`` (B, n)), else ``last``."""
-    return np.where(fresh[..., None], new, last)
+    if new.shape != last.shape or new.ndim != 3 or new.dtype != last.dtype:  # not the step's rows
+        return np.where(fresh[..., None], new, last)
+    out = np.empty(new.shape, dtype=new.dtype)
+    _hold_kernel(fresh, new, last, out)
+    return out

@@ -22,10 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import wrap_angle
+from ..dynamics import _clip
+from ..jit import PI, inline, kernel, prange, wrap
 from ..validation import check_bool, choice, real_in
 
 TARGET_KINDS = ("static", "constant", "random_walk", "circle", "evasive")
+_KIND = {kind: code for code, kind in enumerate(TARGET_KINDS)}
 
 
 @dataclass(frozen=True)
@@ -108,6 +110,93 @@ def init_target(motion: TargetMotion, start: tuple[float, float], headings: np.n
     return TargetState(pos, vel, headings.astype(np.float64), pos.copy())
 
 
+@inline
+def _escape(tx: float, ty: float, robots: np.ndarray, present: np.ndarray, radius: float):
+    """(direction, has): the angle of −Σ_j u_j over the unit vectors u_j from the target (tx, ty)
+    to the present robots j within ``radius`` (and not on it); ``has`` False where there are none
+    or they balance out exactly. ``robots`` (n, 2), ``present`` (n,)."""
+    mx, my = 0.0, 0.0
+    near_any = False
+    for j in range(robots.shape[0]):
+        dx, dy = robots[j, 0] - tx, robots[j, 1] - ty
+        d = np.hypot(dx, dy)
+        near = present[j] and d <= radius and d > 0.0
+        ux = dx / (d if d > 0.0 else 1.0) if near else 0.0
+        uy = dy / (d if d > 0.0 else 1.0) if near else 0.0
+        if j == 0:  # the sum starts from the first term, as numpy's reduction does
+            mx, my = ux, uy
+        else:
+            mx, my = mx + ux, my + uy
+        near_any = near_any or near
+    return np.arctan2(-my, -mx), near_any and (mx != 0.0 or my != 0.0)
+
+
+@kernel
+def _escape_kernel(target, robots, present, radius, want, has):
+    for b in prange(target.shape[0]):
+        want[b], has[b] = _escape(target[b, 0], target[b, 1], robots[b], present[b], radius)
+
+
+def escape_direction(target: np.ndarray, robots: np.ndarray, present: np.ndarray,
+                     radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Direction (B,) away from the robots within ``radius`` of the target: the angle of the
+    negated mean of their unit vectors; ``has`` (B,) is False where none is within (or they
+    balance out exactly)."""
+    B = target.shape[0]
+    want, has = np.empty(B), np.empty(B, dtype=bool)
+    _escape_kernel(np.asarray(target, np.float64), np.asarray(robots, np.float64), present, float(radius), want, has)
+    return want, has
+
+
+@inline
+def _walk(x: float, y: float, phi: float, step: float) -> tuple[float, float]:
+    """One physics step of length ``step`` = s·h along heading φ."""
+    return x + step * np.cos(phi), y + step * np.sin(phi)
+
+
+@kernel
+def _target_kernel(kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
+                   use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase):
+    """traj (k, B, 2): the target at the k physics instants ``times``; new_pos, new_vel (B, 2)
+    and new_phase (B,) its state after them. ``kind`` codes TARGET_KINDS (moving kinds only);
+    ``noise_scale`` = σ_φ·√h, ``turn`` = turn_rate·h (the evasive target's largest turn)."""
+    k, B = traj.shape[0], traj.shape[1]
+    for b in prange(B):
+        if kind == 1:  # constant: p(t) = p(0) + v·t (centre holds p(0))
+            for j in range(k):
+                traj[j, b, 0] = centre[b, 0] + vel[b, 0] * times[j]
+                traj[j, b, 1] = centre[b, 1] + vel[b, 1] * times[j]
+            new_vel[b, 0], new_vel[b, 1] = vel[b, 0], vel[b, 1]
+            new_phase[b] = phase[b]
+        elif kind == 3:  # circle: β(t) = β(0) + (±s/ρ)·t about the centre
+            rate = (-s if clockwise else s) / radius
+            beta = 0.0
+            for j in range(k):
+                beta = phase[b] + rate * times[j]
+                traj[j, b, 0] = centre[b, 0] + radius * np.cos(beta)
+                traj[j, b, 1] = centre[b, 1] + radius * np.sin(beta)
+            tangent = beta + (-0.5 * PI if clockwise else 0.5 * PI)
+            new_vel[b, 0], new_vel[b, 1] = s * np.cos(tangent), s * np.sin(tangent)
+            new_phase[b] = phase[b]
+        else:  # random_walk (2) and evasive (4): sequential in the physics steps
+            x, y, phi = pos[b, 0], pos[b, 1], phase[b]
+            for j in range(k):
+                if kind == 2:
+                    x, y = _walk(x, y, phi, s * h)
+                    if use_increments:
+                        phi = phi + noise_scale * increments[b, j]
+                else:  # evasive: turn (rate-bounded) towards the escape direction, then move
+                    want, has = _escape(x, y, robots[j, b], present[j, b], d0_radius)
+                    if has:
+                        phi = phi + _clip(wrap(want - phi), -turn, turn)
+                    x, y = _walk(x, y, phi, s * h)
+                traj[j, b, 0], traj[j, b, 1] = x, y
+            phi = wrap(phi)
+            new_vel[b, 0], new_vel[b, 1] = s * np.cos(phi), s * np.sin(phi)
+            new_phase[b] = phi
+        new_pos[b, 0], new_pos[b, 1] = traj[k - 1, b, 0], traj[k - 1, b, 1]
+
+
 def advance_target(motion: TargetMotion, tgt: TargetState, h: float, k: int, dt: float,
                    increments: np.ndarray | None = None, robots: np.ndarray | None = None,
                    present: np.ndarray | None = None, d0_radius: float = 0.0,
@@ -125,46 +214,18 @@ def advance_target(motion: TargetMotion, tgt: TargetState, h: float, k: int, dt:
     s = motion.speed
     times = t_start + np.arange(1, k + 1, dtype=np.float64) * h     # the physics instants
     times[-1] = t_start + dt if t_end is None else t_end
-    if motion.kind == "constant":  # centre holds the start position p(0)
-        traj = tgt.centre[None] + tgt.vel[None] * times[:, None, None]
-        return traj, TargetState(traj[-1].copy(), tgt.vel, tgt.phase, tgt.centre)
-    if motion.kind == "circle":  # phase holds β(0), centre the circle's centre
-        rate = (-s if motion.clockwise else s) / motion.radius
-        beta = tgt.phase[None] + rate * times[:, None]                      # (k, B)
-        traj = tgt.centre[None] + motion.radius * np.stack([np.cos(beta), np.sin(beta)], axis=-1)
-        tangent = beta[-1] + (-0.5 * np.pi if motion.clockwise else 0.5 * np.pi)
-        vel = s * np.stack([np.cos(tangent), np.sin(tangent)], axis=-1)
-        return traj, TargetState(traj[-1].copy(), vel, tgt.phase, tgt.centre)
-    # random_walk and evasive: sequential in the physics steps
+    kind = _KIND[motion.kind]
+    if kind in (0, 4) and robots is None:
+        raise ValueError("the evasive target needs the robots' positions")
+    if robots is None:  # unused: arrays of the right types
+        robots, present = np.zeros((k, B, 0, 2)), np.zeros((k, B, 0), dtype=bool)
     traj = np.empty((k, B, 2))
-    pos, phi = tgt.pos.copy(), tgt.phase.copy()
-    for i in range(k):
-        if motion.kind == "random_walk":
-            pos = pos + s * h * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-            if increments is not None:
-                phi = phi + motion.heading_noise * np.sqrt(h) * increments[:, i]
-        else:  # evasive: turn (rate-bounded) towards the escape direction, then move
-            if robots is None:
-                raise ValueError("the evasive target needs the robots' positions")
-            want, has = escape_direction(pos, robots[i], present[i], d0_radius)
-            turn = np.clip(wrap_angle(want - phi), -motion.turn_rate * h, motion.turn_rate * h)
-            phi = np.where(has, phi + turn, phi)
-            pos = pos + s * h * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-        traj[i] = pos
-    phi = wrap_angle(phi)
-    vel = s * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-    return traj, TargetState(pos, vel, phi, tgt.centre)
-
-
-def escape_direction(target: np.ndarray, robots: np.ndarray, present: np.ndarray,
-                     radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Direction (B,) away from the robots within ``radius`` of the target: the angle of the
-    negated mean of their unit vectors; ``has`` (B,) is False where none is within (or they
-    balance out exactly)."""
-    diff = robots - target[:, None, :]
-    d = np.hypot(diff[..., 0], diff[..., 1])
-    near = present & (d <= radius) & (d > 0.0)
-    unit = np.where(near[..., None], diff / np.where(d > 0.0, d, 1.0)[..., None], 0.0)
-    mean = unit.sum(axis=1)
-    has = near.any(axis=1) & ((mean[:, 0] != 0.0) | (mean[:, 1] != 0.0))
-    return np.arctan2(-mean[:, 1], -mean[:, 0]), has
+    new_pos, new_vel, new_phase = np.empty((B, 2)), np.empty((B, 2)), np.empty(B)
+    _target_kernel(kind, tgt.pos, tgt.vel, tgt.phase, tgt.centre, times, float(s), float(h), float(motion.radius),
+                   motion.clockwise, motion.heading_noise * np.sqrt(h),
+                   tgt.phase[:, None] if increments is None else np.asarray(increments, np.float64),
+                   increments is not None, motion.turn_rate * h, np.asarray(robots, np.float64), present,
+                   float(d0_radius), traj, new_pos, new_vel, new_phase)
+    if kind in (1, 3):  # closed forms: the phase and centre stay those of t = 0
+        return traj, TargetState(new_pos, tgt.vel if kind == 1 else new_vel, tgt.phase, tgt.centre)
+    return traj, TargetState(new_pos, new_vel, new_phase, tgt.centre)
