@@ -38,9 +38,28 @@ def _fmin(a: float, b: float) -> float:
     return a if (a < b or a != a) else b
 
 
+_NONES = tuple((None,) * k for k in range(5))
+_ZEROS = tuple((0,) * k for k in range(5))
+
+
 def _lead(x: np.ndarray, nd: int) -> np.ndarray:
     """``x`` as an ``nd``-dimensional view, size-1 axes prepended (broadcasting's alignment)."""
-    return x if x.ndim == nd else x.reshape((1,) * (nd - x.ndim) + x.shape)
+    return x if x.ndim == nd else x[_NONES[nd - x.ndim]]
+
+
+@inline
+def _size(s0: int, s1: int, s2: int) -> int:
+    """The broadcast size of one axis of three operands (each 1 or the common size)."""
+    out = s0
+    if s1 != 1:
+        if out != 1 and s1 != out:
+            raise ValueError("operands could not be broadcast together")
+        out = s1
+    if s2 != 1:
+        if out != 1 and s2 != out:
+            raise ValueError("operands could not be broadcast together")
+        out = s2
+    return out
 
 
 def _f64(x: object) -> np.ndarray:
@@ -74,10 +93,15 @@ def _clip(a: float, low: float, high: float) -> float:
 
 
 @kernel
-def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray,
-                     clipped: np.ndarray) -> None:
-    """out (L, B, n, c) = a clipped to [low, high], clipped (L, B, n): any component changed."""
-    L, B, n, c = out.shape
+def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a clipped to [low, high] (L, B, n, c), whether any component changed (L, B, n)); the
+    inputs' size-1 axes broadcast."""
+    L = _size(a.shape[0], low.shape[0], high.shape[0])
+    B = _size(a.shape[1], low.shape[1], high.shape[1])
+    n = _size(a.shape[2], low.shape[2], high.shape[2])
+    c = _size(a.shape[3], low.shape[3], high.shape[3])
+    out = np.empty((L, B, n, c))
+    clipped = np.empty((L, B, n), dtype=np.bool_)
     for b in prange(B):
         for ell in range(L):
             for i in range(n):
@@ -91,21 +115,7 @@ def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.n
                     out[ell, b, i, q] = y
                     hit |= y != x
                 clipped[ell, b, i] = hit
-
-
-def _broadcast_shape(*shapes: tuple[int, ...]) -> tuple[int, ...]:
-    nd = max(len(s) for s in shapes)
-    out = []
-    for k in range(nd):
-        size = 1
-        for s in shapes:
-            j = k - nd + len(s)
-            if j >= 0 and s[j] != 1:
-                if size != 1 and s[j] != size:
-                    raise ValueError(f"operands could not be broadcast together with shapes {shapes}")
-                size = s[j]
-        out.append(size)
-    return tuple(out)
+    return out, clipped
 
 
 def saturate(actions: np.ndarray, v_max: float, omega_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -121,15 +131,13 @@ def saturate_to(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple
     """``saturate`` with precomputed bounds (the step loop reuses them), broadcasting like
     ``np.minimum(np.maximum(actions, low), high)``."""
     a, lo, hi = _f64(actions), _f64(low), _f64(high)
-    shape = _broadcast_shape(a.shape, lo.shape, hi.shape)
-    nd = len(shape)
-    if nd > 4:  # more than three leading axes: fold them (copies; no caller does this)
-        a, lo, hi = (np.broadcast_to(x, shape).reshape((-1,) + shape[-3:]) for x in (a, lo, hi))
-    out = np.empty(shape)
-    clipped = np.empty(shape[:-1], dtype=bool)
-    o4 = out.reshape((-1,) + shape[-3:]) if nd > 4 else _lead(out, 4)
-    _saturate_kernel(_lead(a, 4), _lead(lo, 4), _lead(hi, 4), o4, clipped.reshape(o4.shape[:3]))
-    return out, clipped
+    nd = max(a.ndim, lo.ndim, hi.ndim)
+    if nd > 4:  # more than three leading axes (no caller does this): fold them into one
+        shape = np.broadcast_shapes(a.shape, lo.shape, hi.shape)
+        out, clipped = _saturate_kernel(*(np.broadcast_to(x, shape).reshape((-1,) + shape[-3:]) for x in (a, lo, hi)))
+        return out.reshape(shape), clipped.reshape(shape[:-1])
+    out, clipped = _saturate_kernel(_lead(a, 4), _lead(lo, 4), _lead(hi, 4))
+    return out[_ZEROS[4 - nd]], clipped[_ZEROS[4 - nd]]
 
 
 # ------------------------------------------------------------------ the arc
@@ -151,10 +159,13 @@ def _arc(x: float, y: float, th: float, v: float, w: float, tau: float) -> tuple
 
 
 @kernel
-def _unicycle_kernel(s: np.ndarray, a: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
-    """out (L, B, n, 3): the arcs of states s (L, B, n, 3) under actions a (L, B, n, 2) over
-    τ (L, B, n); size-1 axes of the inputs broadcast."""
-    L, B, n = out.shape[0], out.shape[1], out.shape[2]
+def _unicycle_kernel(s: np.ndarray, a: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The arcs (L, B, n, 3) of states s (L, B, n, 3) under actions a (L, B, n, 2) over
+    τ (L, B, n); the inputs' size-1 axes broadcast."""
+    L = _size(s.shape[0], a.shape[0], tau.shape[0])
+    B = _size(s.shape[1], a.shape[1], tau.shape[1])
+    n = _size(s.shape[2], a.shape[2], tau.shape[2])
+    out = np.empty((L, B, n, 3))
     for b in prange(B):
         bs, ba, bt = _at(b, s.shape[1]), _at(b, a.shape[1]), _at(b, tau.shape[1])
         for ell in range(L):
@@ -166,6 +177,7 @@ def _unicycle_kernel(s: np.ndarray, a: np.ndarray, tau: np.ndarray, out: np.ndar
                 out[ell, b, i, 0] = x
                 out[ell, b, i, 1] = y
                 out[ell, b, i, 2] = th
+    return out
 
 
 def unicycle_step(state: np.ndarray, actions: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
@@ -175,12 +187,12 @@ def unicycle_step(state: np.ndarray, actions: np.ndarray, dt: float | np.ndarray
     the leading axes broadcast. See ``_arc`` for the formula.
     """
     s, a, tau = _f64(state), _f64(actions), _f64(dt)
-    shape = _broadcast_shape(s.shape[:-1], a.shape[:-1], tau.shape)
-    if len(shape) > 3:  # more than three leading axes: fold them (copies; no caller does this)
-        s = np.broadcast_to(s, shape + (3,)).reshape((-1,) + shape[-2:] + (3,))
-        a = np.broadcast_to(a, shape + (2,)).reshape((-1,) + shape[-2:] + (2,))
-        tau = np.broadcast_to(tau, shape).reshape((-1,) + shape[-2:])
-    out = np.empty(shape + (3,))
-    o4 = out.reshape((-1,) + shape[-2:] + (3,)) if len(shape) > 3 else _lead(out, 4)
-    _unicycle_kernel(_lead(s, 4), _lead(a, 4), _lead(tau, 3), o4)
-    return out
+    nd = max(s.ndim - 1, a.ndim - 1, tau.ndim)
+    if nd > 3:  # more than three leading axes (no caller does this): fold them into one
+        shape = np.broadcast_shapes(s.shape[:-1], a.shape[:-1], tau.shape)
+        fold = (-1,) + shape[-2:]
+        out = _unicycle_kernel(np.broadcast_to(s, shape + (3,)).reshape(fold + (3,)),
+                               np.broadcast_to(a, shape + (2,)).reshape(fold + (2,)),
+                               np.broadcast_to(tau, shape).reshape(fold))
+        return out.reshape(shape + (3,))
+    return _unicycle_kernel(_lead(s, 4), _lead(a, 4), _lead(tau, 3))[_ZEROS[3 - nd]]

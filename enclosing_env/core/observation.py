@@ -26,6 +26,9 @@ Optional groups (``obs_extras``, appended last, in this order, whatever the mode
   the next-neighbour); 0 when ``has_neighbour`` is 0.
 
 Use ``layout(obs_mode)[name]`` rather than bare numbers.
+
+The learner features are computed from the float32 readings (a robot computes them from what it
+observes), in float64, and rounded to float32 once.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from .dynamics import _clip, _fmax, _fmin
-from .jit import PI, TWO_PI, inline, kernel, prange, wrap
+from .jit import PI, inline, kernel, prange, wrap
 from .sensing import Measurements
 
 RAW_FIELDS: tuple[str, ...] = (
@@ -180,7 +183,8 @@ def _robot_obs(o: np.ndarray, mode: int, R: float, in_range: bool, sensed: bool,
         o[12] = f32(np.sin(relay_bearing) if relay else 0.0)
         o[13] = f32(np.cos(relay_bearing) if relay else 0.0)
     elif mode >= 2:
-        feats = _rl_features(sensed, np.float64(o[2]), np.float64(o[3]), has, np.float64(o[5]), np.float64(o[6]), relay, np.float64(o[9]), R)
+        f64 = np.float64  # the float32 readings, widened exactly
+        feats = _rl_features(sensed, f64(o[2]), f64(o[3]), has, f64(o[5]), f64(o[6]), relay, f64(o[9]), R)
         for k in range(14):
             o[10 + k] = f32(feats[k])
         if mode == 3:
@@ -228,8 +232,8 @@ def _rl_kernel(raw, R, out):
     M = raw.shape[0]
     for b in prange(M):
         r = raw[b]
-        feats = _rl_features(r[1] > 0, np.float64(r[2]), np.float64(r[3]), r[4] > 0, np.float64(r[5]), np.float64(r[6]), r[7] > 0,
-                             np.float64(r[9]), R)
+        f64 = np.float64
+        feats = _rl_features(r[1] > 0, f64(r[2]), f64(r[3]), r[4] > 0, f64(r[5]), f64(r[6]), r[7] > 0, f64(r[9]), R)
         for k in range(14):
             out[b, k] = feats[k]
 

@@ -27,6 +27,8 @@ gradient near the orbit; without the speed floor, policies learn to park on the 
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .config import EnclosingConfig, RewardWeights
@@ -142,35 +144,71 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
                    m.in_range if nn is None else nn.flag, m.d if nn is None else nn.dist, nn is not None,
                    alive if use_alive else m.in_range, use_alive, config.n_agents, config.R, config.r0,
                    config.v_max * config.dt, config.reward_weights.speed_ref, out)
-    return dict(zip(REWARD_COMPONENTS, out))
+    return Components(out)
+
+
+@inline
+def _total(r, w: np.ndarray) -> float:
+    """Σ_k w_k·r_k over components ``r`` (a tuple or a vector, in the order of ``w``), zero
+    weights skipped: w·c is c itself when w = 1, and the first term is added to 0.0 as a
+    zero-initialised sum did (which turns −0.0 into +0.0)."""
+    acc = 0.0
+    first = True
+    for k in range(w.shape[0]):
+        wk = w[k]
+        if wk != 0.0:
+            t = r[k] if wk == 1.0 else wk * r[k]
+            acc = t + 0.0 if first else acc + t
+            first = False
+    return acc
 
 
 @kernel
-def _total_kernel(terms, weights, out):
-    """out = Σ_k w_k·term_k in order (w·c is c itself when w = 1; the first term is added to 0.0,
-    as a zero-initialised sum did, which turns −0.0 into +0.0)."""
+def _total_kernel(stack, w, out):
+    """out (B, n) = the weighted sum of the components ``stack`` (m, B, n) with weights w (m,)."""
     B, N = out.shape
     for b in prange(B):
         for i in range(N):
-            acc = 0.0
-            for k in range(len(terms)):
-                w = weights[k]
-                t = terms[k][b, i] if w == 1.0 else w * terms[k][b, i]
-                acc = t + 0.0 if k == 0 else acc + t
-            out[b, i] = acc
+            out[b, i] = _total(stack[:, b, i], w)
+
+
+class Components(dict):
+    """The components by name (``reward_components``'s result), each a row of one (12, B, n)
+    array, ``stack``, which ``total_reward`` sums in one pass while the rows are unchanged."""
+
+    def __init__(self, stack: np.ndarray) -> None:
+        rows = tuple(stack)
+        super().__init__(zip(REWARD_COMPONENTS, rows))
+        self.stack, self.rows = stack, rows
+
+    def __reduce__(self):  # pickles as a plain dict
+        return dict, (dict(self),)
+
+
+@lru_cache(maxsize=64)
+def _weight_vector(weights: RewardWeights) -> np.ndarray:
+    w = np.array([float(getattr(weights, k)) for k in REWARD_COMPONENTS])
+    w.flags.writeable = False
+    return w
 
 
 def total_reward(components: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
     """Weighted sum of the components (zero weights skipped)."""
-    keys = [k for k in REWARD_COMPONENTS if getattr(weights, k)]
-    if not keys:
-        return np.zeros_like(components["orbit"])
-    terms = [np.asarray(components[k], np.float64) for k in keys]
-    shape = terms[0].shape
-    if len(shape) != 2 or any(t.shape != shape for t in terms):  # not (B, n): flatten the broadcast
-        shape = np.broadcast_shapes(*(t.shape for t in terms))
-        terms = [np.broadcast_to(t, shape).reshape(1, -1) for t in terms]
-    out = np.empty(shape)
-    _total_kernel(tuple(np.ascontiguousarray(t) for t in terms),
-                  np.array([float(getattr(weights, k)) for k in keys]), out.reshape(terms[0].shape))
+    w = _weight_vector(weights)
+    rows = getattr(components, "rows", None)
+    if rows is not None and all(components[k] is r for k, r in zip(REWARD_COMPONENTS, rows)):
+        stack = components.stack
+    else:  # any dict of (broadcastable) arrays: stack the weighted ones
+        keys = [k for k, wk in zip(REWARD_COMPONENTS, w) if wk]
+        if not keys:
+            return np.zeros_like(components["orbit"])
+        terms = np.broadcast_arrays(*(np.asarray(components[k], np.float64) for k in keys))
+        shape = terms[0].shape
+        stack = np.stack(terms).reshape((len(keys),) + (shape if len(shape) == 2 else (1, -1)))
+        w = np.array([wk for wk in w if wk])
+        out = np.empty(stack.shape[1:])
+        _total_kernel(stack, w, out)
+        return out.reshape(shape)
+    out = np.empty(stack.shape[1:])
+    _total_kernel(stack, w, out)
     return out

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import _at, _broadcast_shape, _f64, _lead
+from ..dynamics import _ZEROS, _at, _f64, _lead, _size
 from ..jit import inline, kernel, prange
 from ..validation import check_int, real_in, real_range
 
@@ -108,25 +108,29 @@ def _perturbed(a: float, sigma: float, xi: float) -> float:
 
 
 @kernel
-def _perturb_kernel(a, sigma, xi, out):
-    L, B, n, c = out.shape
+def _perturb_kernel(a, sigma, xi):
+    """a·(1 + σ·ξ) (L, B, n, c) for actions a and draws xi (L, B, n, c) (size-1 axes broadcast)."""
+    L, B = _size(a.shape[0], xi.shape[0], 1), _size(a.shape[1], xi.shape[1], 1)
+    n, c = _size(a.shape[2], xi.shape[2], 1), _size(a.shape[3], xi.shape[3], sigma.shape[0])
+    out = np.empty((L, B, n, c))
     for b in prange(B):
         for ell in range(L):
             for i in range(n):
                 for q in range(c):
                     out[ell, b, i, q] = _perturbed(
                         a[_at(ell, a.shape[0]), _at(b, a.shape[1]), _at(i, a.shape[2]), _at(q, a.shape[3])],
-                        sigma[q],
+                        sigma[_at(q, sigma.shape[0])],
                         xi[_at(ell, xi.shape[0]), _at(b, xi.shape[1]), _at(i, xi.shape[2]), _at(q, xi.shape[3])])
+    return out
 
 
 def perturb(model: ActuatorNoise, actions: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Multiplicative noise: a·(1 + σ·ξ), ``xi`` (B, n, 2) standard normal."""
     a, x = _f64(actions), _f64(xi)
-    shape = _broadcast_shape(a.shape, x.shape)
-    if len(shape) > 4 or shape[-1] != 2:
-        raise ValueError(f"perturb: actions and draws must broadcast to (..., 2) with at most three leading "
-                         f"axes; got {a.shape} and {x.shape}")
-    out = np.empty(shape)
-    _perturb_kernel(_lead(a, 4), np.array([model.v, model.omega]), _lead(x, 4), _lead(out, 4))
-    return out
+    nd = max(a.ndim, x.ndim)
+    if nd > 4:  # more than three leading axes (no caller does this): fold them into one
+        shape = np.broadcast_shapes(a.shape, x.shape)
+        fold = (-1,) + shape[-3:]
+        return _perturb_kernel(np.broadcast_to(a, shape).reshape(fold), np.array([model.v, model.omega]),
+                               np.broadcast_to(x, shape).reshape(fold)).reshape(shape)
+    return _perturb_kernel(_lead(a, 4), np.array([model.v, model.omega]), _lead(x, 4))[_ZEROS[4 - nd]]
