@@ -89,7 +89,18 @@ def threads() -> int:
 # ------------------------------------------------------------------ angles
 @inline
 def mod_2pi(x: float) -> float:
-    """``np.mod(x, 2π)`` bit for bit: fmod, then the sign fix numpy applies (a zero result is +0)."""
+    """``np.mod(x, 2π)`` bit for bit: numpy's float remainder is fmod plus a sign fix (r + 2π
+    where r < 0; +0.0 for a zero result). For x in [−2π, 4π) — every angle the step produces —
+    fmod is exact and is x, or x − 2π for x ≥ 2π (Sterbenz), so the result is x + k·2π with
+    k ∈ {−1, 0, 1}, the very additions numpy performs (x + 0.0 turns −0.0 into +0.0 as numpy
+    does); elsewhere (and for NaN) fmod itself, which is several times slower."""
+    if x >= 0.0:
+        if x < TWO_PI:
+            return x + 0.0
+        if x < 2.0 * TWO_PI:
+            return x - TWO_PI
+    elif x >= -TWO_PI:
+        return x + TWO_PI
     r = np.fmod(x, TWO_PI)
     if r != 0.0:
         if r < 0.0:

@@ -579,6 +579,7 @@ _F_PHI, _F_D, _F_ALPHA, _F_YE, _F_THE, _F_PSIM, _F_PSIP, _F_RD, _F_RB, _F_ND, _F
     range(15)
 _B_D0, _B_RNG, _B_SENSED, _B_HAS, _B_RELAY, _B_NEAR, _B_MEMBER = range(7)
 _I_NXT, _I_PRV, _I_RELAY, _I_ORDER, _I_WORK, _I_HOPS, _I_QUEUE, _I_NEAR = range(8)
+F_PLANES, B_PLANES, I_PLANES = 15, 7, 8  # how many of each
 
 
 @inline
@@ -637,6 +638,12 @@ def sense(state: np.ndarray, R: float, r0: float, target: Any,
     pres, pmasked = _mask(present)
     F, Bo, I = _sense_kernel(state, _target_array(target), float(R), float(r0), float(sensing_radius),
                              member, masked, pres, pmasked, bool(nearest), bool(neighbours))
+    return measurements_from_planes(F, Bo, I, nearest, neighbours)
+
+
+def measurements_from_planes(F: np.ndarray, Bo: np.ndarray, I: np.ndarray, nearest: bool,
+                             neighbours: bool) -> Measurements:
+    """The ``Measurements`` record over the planes ``_sense_row`` wrote (views, no copies)."""
     sep = Separation(F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV])
     return Measurements(F[_F_PHI], F[_F_D], F[_F_ALPHA], F[_F_YE], F[_F_THE], Bo[_B_D0], Bo[_B_RNG],
                         Bo[_B_SENSED], sep, Relay(Bo[_B_RELAY], I[_I_RELAY], F[_F_RD], F[_F_RB]),

@@ -63,6 +63,15 @@ class SimState:
     def batch_size(self) -> int:
         return self.robots.shape[0]
 
+    def evolve(self, **changes: object) -> SimState:
+        """A copy with some fields changed: ``dataclasses.replace`` without its per-field
+        ``__init__`` (the step calls this every time; the fields are the same, so no check is lost)."""
+        new = object.__new__(SimState)
+        d = new.__dict__
+        d.update(self.__dict__)
+        d.update(changes)
+        return new
+
 
 @dataclass(frozen=True)
 class PhysicsTrace:

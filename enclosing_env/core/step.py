@@ -26,19 +26,27 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+import math
+
 import numpy as np
 
 from .config import EnclosingConfig
-from .dynamics import saturate_to, unicycle_step, wrap_angle
-from .metrics import TeamMetrics, min_pairwise_distance, target_frame_heading_error, team_metrics
+from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
+from .jit import kernel, prange
+from .metrics import (TeamMetrics, _min_distance_row, _team_row, min_pairwise_distance, target_frame_heading_error,
+                      team_metrics)
 from .models.actuators import delay_commands, draw_bounds, perturb
 from .models.failures import draw_failure, failure_step
 from .models.sensors import NOISE_COLUMNS, add_noise, hold
 from .models.target import TargetState, advance_target, init_target
-from .observation import EXTRA_FIELDS, ObsLayout, build_observation, layout_for
-from .reward import reward_components, total_reward
+from .observation import _MODES as OBS_MODES
+from .observation import EXTRA_FIELDS, ObsLayout, _robot_obs, build_observation, layout_for
+from .reward import REWARD_COMPONENTS, Components, _robot_reward, _total, reward_components, total_reward
 from .scenarios import initial_states
-from .sensing import Measurements, range_flags, sense, separation_angles
+from .sensing import (_B_D0, _B_HAS, _B_NEAR, _B_RELAY, _B_RNG, _B_SENSED, _F_AB, _F_AD, _F_ALPHA, _F_BB, _F_BD,
+                      _F_D, _F_NB, _F_ND, _F_PSIM, _F_PSIP, _F_RB, _F_RD, _F_THE, _F_YE, B_PLANES, F_PLANES, I_PLANES,
+                      Measurements, _range_flag, _sense_row, measurements_from_planes, range_flags, sense,
+                      separation_angles)
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import BLOCK, Root, per_episode, purpose_rng
 
@@ -56,6 +64,10 @@ class Plan:
     bound: np.ndarray           # (2,) the config's (v̄, ω̄)
     moving: bool
     static_target: tuple[float, float]
+    fused: bool                 # the ideal world: one kernel (``_fused_kernel``)
+    params: np.ndarray          # its float parameters (FP_…)
+    options: np.ndarray         # its integer options (FO_…)
+    weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
 
 
 @lru_cache(maxsize=256)
@@ -65,8 +77,18 @@ def plan(config: EnclosingConfig) -> Plan:
     bound = np.array([config.v_max, config.omega_max])
     bound.flags.writeable = False
     nearest = config.obs_mode == "rl_nn" or config.reward_weights.proximity > 0 or "nearest" in config.obs_extras
-    return Plan(config.substeps, config.physics_step, lay, lay.dim - extra, nearest,
-                "neighbours" in config.obs_extras, bound, config.target_motion.moving, config.target)
+    neighbours = "neighbours" in config.obs_extras
+    tx, ty = config.target
+    params = np.array([config.dt, config.physics_step, tx, ty, config.R, config.r0, config.sensing_radius,
+                       config.tol, config.tol_fine, config.v_max * config.dt, config.reward_weights.speed_ref])
+    options = np.array([config.substeps, OBS_MODES[config.obs_mode], nearest, neighbours,
+                        lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
+                        lay["ahead_distance"] if neighbours else -1, config.n_agents], dtype=np.int64)
+    weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
+    for arr in (params, options, weights):
+        arr.flags.writeable = False
+    return Plan(config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
+                config.target_motion.moving, config.target, _fused_eligible(config), params, options, weights)
 
 
 @dataclass(frozen=True)
@@ -125,6 +147,8 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
 def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple[SimState, StepResult]:
     """Advance every environment by one control period dt (see the module docstring)."""
     P = plan(config)
+    if P.fused:
+        return _step_fused(config, P, state, actions)
     act, fl = config.actuator_noise, config.failures
     B, n = state.alive.shape
     s, k, h, dt = state.steps, P.k, P.h, config.dt
@@ -197,6 +221,142 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
     truncated = (np.ones if s + 1 >= config.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
     return state, StepResult(obs, total_reward(comps, config.reward_weights), comps, clipped, truncated, team, m,
                              a, failing, observed, trace, new_alive, tgt.pos, goal)
+
+
+# ---------------------------------------------------------------------- the ideal world, fused
+# With the target at rest, ideal sensors and actuators and no failures (the paper's world, and
+# RL's default), the whole step is one compiled pass per environment over the same row
+# functions the staged path below calls one by one: saturation, arcs at every physics instant,
+# the physics trace, sensing, the team's metrics, the reward and the observation.
+
+# Float parameters (``_fused_params``) and integer options of the fused kernel.
+(FP_DT, FP_H, FP_TX, FP_TY, FP_R, FP_R0, FP_RS, FP_TOL, FP_TOL_FINE, FP_CLOSE, FP_SPEED_REF) = range(11)
+(FO_K, FO_MODE, FO_NEAREST, FO_NEIGHBOURS, FO_NEAREST_COL, FO_NEIGHBOURS_COL, FO_N) = range(7)
+# Planes of the fused kernel's float output beyond sense's (see ``sensing._F_…``).
+_FF_REWARD = F_PLANES                       # the total reward
+_FF_COMP = F_PLANES + 1                     # 12 reward components
+_FF_PLANES = _FF_COMP + len(REWARD_COMPONENTS)
+
+
+@kernel
+def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
+                  new_robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b,
+                  obs):  # pragma: no cover - compiled
+    B, n = robots.shape[0], robots.shape[1]
+    k, mode = opt[FO_K], opt[FO_MODE]
+    dt, h, tx, ty, R, r0 = prm[FP_DT], prm[FP_H], prm[FP_TX], prm[FP_TY], prm[FP_R], prm[FP_R0]
+    nearest, neighbours = opt[FO_NEAREST] != 0, opt[FO_NEIGHBOURS] != 0
+    nearest_col, neighbours_col = opt[FO_NEAREST_COL], opt[FO_NEIGHBOURS_COL]
+    heterogeneous = bound.shape[0] > 1
+    nobody = np.zeros((1, 0), dtype=np.bool_)
+    for b in prange(B):
+        q0, q = robots[b], new_robots[b]
+        # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
+        for i in range(n):
+            bv = bound[b if heterogeneous else 0, i if heterogeneous else 0]
+            v = _clip(actions[b, i, 0], -bv[0], bv[0])
+            w = _clip(actions[b, i, 1], -bv[1], bv[1])
+            applied[b, i, 0], applied[b, i, 1] = v, w
+            clipped[b, i] = v != actions[b, i, 0] or w != actions[b, i, 1]
+            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, dt)
+        # 4. the physics trace: the same arcs at j·h, j = 1 … k − 1, then the end state
+        md = np.inf
+        for j in range(k):
+            p = trace_pos[j, b]
+            for i in range(n):
+                if j == k - 1:
+                    p[i, 0], p[i, 1] = q[i, 0], q[i, 1]
+                else:
+                    x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[b, i, 0], applied[b, i, 1],
+                                   float(j + 1) * h)
+                    p[i, 0], p[i, 1] = x, y
+                in_d0, in_rng = _range_flag(math.hypot(p[i, 0] - tx, p[i, 1] - ty), R, r0)
+                trace_flags[0, j, b, i] = in_d0
+                trace_flags[1, j, b, i] = in_d0 and not in_rng
+            mj = _min_distance_row(p, nobody[0], False)
+            trace_md[j, b] = mj
+            if mj < md or mj != mj:
+                md = mj
+        # 5. truth at the new instant, the team's metrics
+        F, Bb, Ib = FF[:, b], Bo[:, b], I[:, b]
+        _sense_row(q, tx, ty, R, r0, prm[FP_RS], nobody[0], False, nobody[0], False, nearest, neighbours,
+                   F, Bb, Ib)
+        (team[0, b], team[1, b], team[2, b], team_b[0, b], team_b[1, b], team_b[2, b]) = _team_row(
+            F[_F_PSIM], Bb[_B_HAS], Bb[_B_RNG], F[_F_YE], F[_F_THE], nobody[0], False, opt[FO_N],
+            prm[FP_TOL], prm[FP_TOL_FINE])
+        team[3, b] = md
+        # the reward, 6. the observation
+        for i in range(n):
+            r = _robot_reward(F[_F_YE, i], F[_F_THE, i], Bb[_B_RNG, i], Bb[_B_HAS, i], F[_F_PSIM, i],
+                              F[_F_PSIP, i], Bb[_B_D0, i], F[_F_D, i], last_d[b, i], applied[b, i, 0],
+                              nearest and Bb[_B_NEAR, i], F[_F_ND, i], float(opt[FO_N]), True, R, r0,
+                              prm[FP_CLOSE], prm[FP_SPEED_REF])
+            for c in range(len(r)):
+                F[_FF_COMP + c, i] = r[c]
+            F[_FF_REWARD, i] = _total(r, weights)
+            o = obs[b, i]
+            o[:] = 0.0
+            _robot_obs(o, mode, R, Bb[_B_RNG, i], Bb[_B_SENSED, i], F[_F_D, i], F[_F_ALPHA, i], Bb[_B_HAS, i],
+                       F[_F_PSIM, i], F[_F_PSIP, i], Bb[_B_RELAY, i], F[_F_RD, i], F[_F_RB, i],
+                       nearest and Bb[_B_NEAR, i], F[_F_ND, i], F[_F_NB, i])
+            if nearest_col >= 0:
+                o[nearest_col] = np.float32(1.0 if Bb[_B_NEAR, i] else 0.0)
+                o[nearest_col + 1] = np.float32(F[_F_ND, i])
+                o[nearest_col + 2] = np.float32(F[_F_NB, i])
+            if neighbours_col >= 0:
+                o[neighbours_col] = np.float32(F[_F_AD, i])
+                o[neighbours_col + 1] = np.float32(F[_F_AB, i])
+                o[neighbours_col + 2] = np.float32(F[_F_BD, i])
+                o[neighbours_col + 3] = np.float32(F[_F_BB, i])
+
+
+def _fused_eligible(config: EnclosingConfig) -> bool:
+    """The ideal world (see above): what the fused kernel covers."""
+    return (not config.target_motion.moving and not config.sensor_noise.active and not config.failures.active
+            and not config.actuator_noise.noisy and not config.actuator_noise.delay
+            and not set(config.obs_extras) & {"rates", "age"})
+
+
+def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray) -> tuple[SimState, StepResult]:
+    B, n = state.alive.shape
+    k = P.k
+    robots, applied = np.empty((B, n, 3)), np.empty((B, n, 2))
+    FF = np.empty((_FF_PLANES, B, n))
+    Bo, I = np.empty((B_PLANES, B, n), dtype=np.bool_), np.empty((I_PLANES, B, n), dtype=np.int64)
+    clipped = np.empty((B, n), dtype=np.bool_)
+    trace_pos, trace_flags = np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_)
+    trace_md, team, team_b = np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_)
+    obs = np.empty((B, n, P.layout.dim), dtype=np.float32)
+    _fused_kernel(state.robots, a, P.bound.reshape(1, 1, 2) if state.bounds is None else state.bounds, state.last_d, P.params,
+                  P.options, P.weights, robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md,
+                  team, team_b, obs)
+    m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
+    everyone = _everyone(k, B, n)
+    trace = PhysicsTrace(trace_pos, _static_trace(P.static_target, k, B), everyone, everyone,
+                         trace_flags[0], trace_flags[1], trace_md)
+    tm = TeamMetrics(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
+    s = state.steps + 1
+    state = state.evolve(robots=robots, steps=s, last_d=m.d)
+    truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
+    return state, StepResult(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
+                             np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+
+
+@lru_cache(maxsize=64)
+def _everyone(k: int, B: int, n: int) -> np.ndarray:
+    """(k, B, n) all True, read-only: who is alive and present at each instant of the ideal world."""
+    a = np.ones((k, B, n), dtype=bool)
+    a.flags.writeable = False
+    return a
+
+
+@lru_cache(maxsize=64)
+def _static_trace(target: tuple[float, float], k: int, B: int) -> np.ndarray:
+    """(k, B, 2) the target at rest at each physics instant, read-only."""
+    t = np.empty((k, B, 2))
+    t[...] = target
+    t.flags.writeable = False
+    return t
 
 
 # ---------------------------------------------------------------------- pieces
