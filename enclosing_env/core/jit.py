@@ -24,8 +24,8 @@ import numba
 import numpy as np
 from numba import prange
 
-__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads",
-           "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
+__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads", "check_threads",
+           "using_threads", "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -64,17 +64,21 @@ def kernel(fn: Callable) -> Kernel:
 _THREADS = [1]
 
 
-def set_threads(count: int | None) -> int:
-    """Run the batch kernels on ``count`` threads (1: serial; None: numba's default, all cores).
-    Returns the previous setting."""
-    prev = _THREADS[0]
-    if count is None:
-        count = numba.config.NUMBA_NUM_THREADS
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+def check_threads(count: object) -> int:
+    """``count`` as a thread count, or a ValueError naming it."""
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
         raise ValueError(f"threads={count!r} is invalid: must be a positive int (1 = serial)")
     if count > numba.config.NUMBA_NUM_THREADS:
         raise ValueError(f"threads={count!r} is invalid: numba has {numba.config.NUMBA_NUM_THREADS} threads "
                          "on this machine (NUMBA_NUM_THREADS)")
+    return int(count)
+
+
+def set_threads(count: int | None) -> int:
+    """Run the batch kernels on ``count`` threads (1: serial; None: numba's default, all cores).
+    Returns the previous setting."""
+    prev = _THREADS[0]
+    count = check_threads(numba.config.NUMBA_NUM_THREADS if count is None else count)
     if count > 1 and not JIT_DISABLED:
         numba.set_num_threads(count)
     _THREADS[0] = count
@@ -84,6 +88,21 @@ def set_threads(count: int | None) -> int:
 def threads() -> int:
     """The current thread count of the batch kernels (``set_threads``)."""
     return _THREADS[0]
+
+
+class using_threads:  # noqa: N801 - a context manager named like the function it scopes
+    """``with using_threads(n): ...`` runs the block's kernels on n threads, then restores."""
+
+    def __init__(self, count: int | None) -> None:
+        self.count = count
+        self.prev = 1
+
+    def __enter__(self) -> None:
+        self.prev = _THREADS[0] if self.count is None else set_threads(self.count)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.count is not None:
+            set_threads(self.prev)
 
 
 # ------------------------------------------------------------------ angles

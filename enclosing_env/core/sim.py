@@ -15,6 +15,7 @@ import numpy as np
 
 from . import step as core_step
 from .config import EnclosingConfig, contains_bool, safe_repr, validate_states
+from .jit import check_threads, using_threads
 from .metrics import TeamMetrics
 from .observation import layout_for
 from .sensing import Measurements
@@ -46,13 +47,21 @@ class BatchSim:
     (B, n, 3)), ``measurements`` (the truth at the current instant), ``goal`` (the truth that
     judges the team: see ``StepResult``), ``observed`` (what the robots measured), ``team``,
     ``steps``, ``time``, ``episode_ids``, ``clip_count`` (B, n), ``alive``.
+
+    ``threads``: run this simulator's kernels on that many of numba's threads (None: the
+    process-wide ``core.jit.set_threads`` setting, serial by default). Results are the same bits
+    whatever the thread count.
     """
 
-    def __init__(self, config: EnclosingConfig, batch_size: int = 1, split: str = "test") -> None:
+    def __init__(self, config: EnclosingConfig, batch_size: int = 1, split: str = "test",
+                 threads: int | None = None) -> None:
         if isinstance(batch_size, (bool, np.bool_)) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
             raise ValueError(f"batch_size={safe_repr(batch_size)} is invalid: must be an integer >= 1")
         if split not in SPLITS:
             raise ValueError(f"split={safe_repr(split)} is invalid: must be one of {SPLITS}")
+        if threads is not None:
+            check_threads(threads)
+        self.threads = threads
         self.config = config
         self.B = int(batch_size)
         self.n = config.n_agents
@@ -104,7 +113,8 @@ class BatchSim:
         else:
             ids = ids.astype(np.int64)
             self._next_episode = int(ids.max()) + 1
-        self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given)
+        with using_threads(self.threads):
+            self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given)
         self.episode_ids = ids
         self.steps = 0
         self.clip_count[:] = 0
@@ -149,7 +159,11 @@ class BatchSim:
         if self.steps >= self.config.n_steps:
             raise RuntimeError("the episode has ended (time limit): call reset()")
         a = actions if validated else self.check_actions(actions)
-        self.world, res = core_step.step(self.config, self.world, a)
+        if self.threads is None:
+            self.world, res = core_step.step(self.config, self.world, a)
+        else:
+            with using_threads(self.threads):
+                self.world, res = core_step.step(self.config, self.world, a)
         if pre_clipped is not None:
             res = _with_clipped(res, res.clipped | pre_clipped)
         self.steps = self.world.steps
