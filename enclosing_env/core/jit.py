@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -46,13 +47,24 @@ class Kernel:
 
     def __init__(self, fn: Callable) -> None:
         self.serial = numba.njit(**_OPTIONS)(fn)
-        self.parallel = numba.njit(parallel=True, **_OPTIONS)(fn) if not JIT_DISABLED else self.serial
+        self.parallel = numba.njit(parallel=True, **_OPTIONS)(_twin(fn)) if not JIT_DISABLED else self.serial
         self.__name__ = fn.__name__
         self.__doc__ = fn.__doc__
         self.__wrapped__ = fn
 
     def __call__(self, *args: Any) -> Any:
         return (self.parallel if _THREADS[0] > 1 else self.serial)(*args)
+
+
+def _twin(fn: Callable) -> Callable:
+    """A copy of ``fn`` under its own name. numba's on-disk cache keys a function by its name and
+    line, not by ``parallel``: the serial and threaded compilations of one function would share an
+    entry (and load each other's machine code), so the threaded one gets a name of its own."""
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "__threaded", fn.__defaults__,
+                              fn.__closure__)
+    twin.__qualname__ = fn.__qualname__ + "__threaded"
+    twin.__doc__ = fn.__doc__
+    return twin
 
 
 def kernel(fn: Callable) -> Kernel:
