@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,19 @@ def robot_spaces(config: EnclosingConfig) -> tuple[spaces.Box, spaces.Box]:
         return obs_space, spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
     bound = np.array([config.v_max, config.omega_max], np.float32)
     return obs_space, spaces.Box(-bound, bound, dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _record_maker(keys: tuple[str, ...]) -> Callable[..., dict[str, Any]]:
+    """A function of len(keys) values returning the dict {keys[k]: values[k]}: a dict display
+    compiled once for these keys, about twice as fast as ``dict(zip(keys, values))`` (the
+    per-robot ``reward_components`` of every step's infos). Keys are identifiers from the code
+    (``REWARD_COMPONENTS``), never user input."""
+    if not all(isinstance(k, str) and k.isidentifier() for k in keys):
+        return lambda *values: dict(zip(keys, values))
+    args = ", ".join(f"_{k}" for k in range(len(keys)))
+    body = ", ".join(f"{key!r}: _{k}" for k, key in enumerate(keys))
+    return eval(f"lambda {args}: {{{body}}}")  # noqa: S307 - a dict display over fixed identifiers
 
 
 class EnclosingParallelEnv(ParallelEnv):
@@ -135,6 +149,9 @@ class EnclosingParallelEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(c.n_agents)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._n = c.n_agents
+        self._agent_set = frozenset(self.possible_agents)  # ``actions.keys() ==`` it: one C-level check
+        self._pairs = c.n_agents > 1
         self._sim = BatchSim(c, batch_size=1, split=split)
         self._scaler = ActionScaler(c)
         obs_space, act_space = robot_spaces(c)
@@ -180,7 +197,8 @@ class EnclosingParallelEnv(ParallelEnv):
         return {a: obs[self._index[a]] for a in self.agents}, infos
 
     def step(self, actions: Mapping[str, Any]):
-        if not self.agents:
+        acting = self.agents
+        if not acting:
             if actions:
                 raise ValueError("the episode is over (all robots truncated): call reset() "
                                  f"before stepping; got actions for {safe_repr(list(actions))}")
@@ -188,43 +206,47 @@ class EnclosingParallelEnv(ParallelEnv):
         physical, pre = self._scaler.to_physical(self._parse_actions(actions))
         res = self._sim.step(physical, validated=True, pre_clipped=pre)
         self._last = res
-        acting = self.agents
         obs = res.obs[0]
         rew = res.reward[0].tolist()
+        died = res.terminated[0].tolist()
         done = bool(res.truncated[0])
-        if len(acting) == len(self.possible_agents):
+        if len(acting) == self._n:
             observations = dict(zip(acting, obs))  # iterating rows gives the same views as obs[i]
             rewards = dict(zip(acting, rew))
+            terminations = dict(zip(acting, died))
         else:
-            observations = {a: obs[self._index[a]] for a in acting}
-            rewards = {a: rew[self._index[a]] for a in acting}
-        died = res.terminated[0].tolist()
-        terminations = {a: died[self._index[a]] for a in acting}
+            index = self._index
+            observations = {a: obs[index[a]] for a in acting}
+            rewards = {a: rew[index[a]] for a in acting}
+            terminations = {a: died[index[a]] for a in acting}
         truncations = dict.fromkeys(acting, done)
         infos = self._infos(res, acting)
         if done:
             self.agents = []
-        elif any(died):  # PettingZoo's agent death: a failed robot leaves the team
+        elif True in died:  # PettingZoo's agent death: a failed robot leaves the team
             self.agents = [a for a in acting if not died[self._index[a]]]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
 
     def _parse_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
-        if not isinstance(actions, Mapping):
+        """(1, n, 2) float64 actions after one validation pass (failed robots: zero); ValueError
+        naming the robot and the value otherwise, before anything is stepped."""
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict {{agent: (v, omega)}}, got {type(actions).__name__}")
         live = self.agents
-        if len(actions) != len(live) or any(a not in self._index for a in actions) or (
-                len(live) != len(self.possible_agents) and any(a not in live for a in actions)):
+        full = len(live) == self._n
+        if full and actions.keys() == self._agent_set:  # the common case, in one comparison
+            fast = self._stack_actions(actions)
+            if fast is not None:
+                return fast
+        elif len(actions) != len(live) or any(a not in self._index for a in actions) or (
+                not full and any(a not in live for a in actions)):
             missing = [a for a in live if a not in actions]
             unknown = [a for a in actions if a not in live]
             raise ValueError(f"actions must name every active robot exactly once: missing {missing}, "
                              f"unknown or inactive {unknown}")
-        if len(live) == len(self.possible_agents):
-            fast = self._stack_actions(actions)
-            if fast is not None:
-                return fast
-        out = np.zeros((1, len(self.possible_agents), 2))  # failed robots: zero (they cannot act)
+        out = np.zeros((1, self._n, 2))  # failed robots: zero (they cannot act)
         for agent in live:
             out[0, self._index[agent]] = self.check_action(agent, actions[agent])
         return out
@@ -257,37 +279,42 @@ class EnclosingParallelEnv(ParallelEnv):
             if type(v) is not np.ndarray or v.dtype.kind not in "fiu" or v.shape != (2,):
                 return None
         out = np.array(vals, dtype=np.float64)  # the same casts as assigning row by row
-        if not np.isfinite(out).all():
+        # A finite sum means every entry is finite (NaN and ±inf propagate); a sum that
+        # overflows from finite entries only sends the input down the exact per-robot path.
+        if not math.isfinite(out.sum()):
             return None
-        return out.reshape(1, -1, 2)
+        return out.reshape(1, self._n, 2)
 
     def _infos(self, res: StepResult | None, agents: list[str] | None = None) -> dict[str, dict[str, Any]]:
         sim = self._sim
         m, t = sim.goal, sim.team  # the truth that judges the team (target frame, alive robots)
-        alive = sim.alive[0]
+        alive = sim.alive[0].tolist()
+        n_alive = sum(alive)
+        tx, ty = sim.target_position[0].tolist()
         team = {
             "time": sim.time,
-            "n_alive": int(alive.sum()),
-            "target": tuple(float(v) for v in sim.target_position[0]),
+            "n_alive": n_alive,
+            "target": (tx, ty),
             "spacing_error": float(t.spacing_error[0]),
             "y_error": float(t.y_error[0]),
             "theta_error": float(t.theta_error[0]),
             "all_in_range": bool(t.all_in_range[0]),
             "formation_holds": bool(t.holds[0]),
             "formation_holds_fine": bool(t.holds_fine[0]),
-            "min_distance": float(t.min_distance[0]) if self.config.n_agents > 1 else None,
+            "min_distance": float(t.min_distance[0]) if self._pairs else None,
         }
+        sep = m.sep
         ye, te = m.y_e[0].tolist(), m.theta_e[0].tolist()
-        pm, pp = m.sep.psi_minus[0].tolist(), m.sep.psi_plus[0].tolist()
-        inr, hn = m.in_range[0].tolist(), m.sep.has_neighbour[0].tolist()
+        pm, pp = sep.psi_minus[0].tolist(), sep.psi_plus[0].tolist()
+        inr, hn = m.in_range[0].tolist(), sep.has_neighbour[0].tolist()
         cc = sim.clip_count[0].tolist()
         if res is None:
-            clipped = [False] * len(ye)
-            comps = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in ye]
+            clipped = [False] * self._n
+            comps = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in range(self._n)]
         else:
             clipped = res.clipped[0].tolist()
-            names = list(res.components)
-            comps = [dict(zip(names, row)) for row in zip(*(v[0].tolist() for v in res.components.values()))]
+            record = _record_maker(tuple(res.components))
+            comps = list(map(record, *[v[0].tolist() for v in res.components.values()]))
         out = {
             a: {"y_e": y, "theta_e": th, "psi_minus": p_m, "psi_plus": p_p, "in_range": i_r,
                 "has_neighbour": h_n, "reward_components": comp, "action_clipped": cl, "clip_count": c_c,
@@ -295,11 +322,11 @@ class EnclosingParallelEnv(ParallelEnv):
             for a, y, th, p_m, p_p, i_r, h_n, comp, cl, c_c
             in zip(self.possible_agents, ye, te, pm, pp, inr, hn, comps, clipped, cc)
         }
-        if agents is not None and len(agents) != len(self.possible_agents):
+        if agents is not None and len(agents) != self._n:
             out = {a: out[a] for a in agents}
-        if not alive.all():
+        if n_alive != self._n:
             for a in out:
-                out[a]["failed"] = not bool(alive[self._index[a]])
+                out[a]["failed"] = not alive[self._index[a]]
         return out
 
     def state(self) -> np.ndarray:
