@@ -1,84 +1,304 @@
 """Stepping speed of enclosing-env against its peers, every ratio measured in this one run.
 
-1. ``parallel_env()`` env-steps/s (n = 5, random actions) against mpe2's
-   ``simple_spread_v3.parallel_env(N=5, continuous_actions=True)``.
-2. ``BatchSim`` agent-steps/s at B ∈ {1, 32, 1024, 8192}, n = 5, against a raw numpy floor (the
-   bare exact unicycle update, distance and bearing to the target, neighbour gaps by sorting —
-   what any simulator of this task must compute) and against VMAS on CPU with 5 DiffDrive
-   (unicycle) agents.
-3. Time per step at B = 1 for n ∈ {5, 50, 500, 1000} (BatchSim and the ParallelEnv).
+Contenders, on a grid of batch sizes B ∈ {1, 32, 1024, 8192} and team sizes n ∈ {5, 50, 500, 1000}
+(agent-steps/s = B·n·steps/s):
 
-Timing: each figure is the best of ``--repeats`` rounds (wall clock), and the rounds of the
-contenders of one comparison alternate, so that background load on a shared machine hits them
-alike and the ratios stay meaningful. Random actions are drawn before timing and cycled. Peers
-that are not installed are skipped with a note.
+1. ``ours``: the installed package's ``BatchSim.step`` (whatever ``import enclosing_env`` finds;
+   its file is printed): dynamics, sensing, observation, reward and the per-step metrics.
+2. ``previous numpy``: the package as of commit ``a31c44f`` (the last numpy core), extracted
+   from git into a temporary folder (``git archive``) and timed in a subprocess that imports it;
+   its rounds alternate with the others. Skipped, with a message, without git or that commit.
+3. ``numpy floor``: the bare exact unicycle update, distance and bearing to the target and the
+   neighbour gaps ψ± by sorting, in plain numpy: what any numpy simulator of this task computes.
+4. ``bare kernel``: the same physics and sensing as one numba kernel written here (exact arc,
+   distance and bearing, ψ± by sorting within each environment) — no observation, reward or
+   metric: the reference of the goal "ours ≥ 60 % of the bare kernel at B = 1024".
+5. ``mpe2``: ``simple_spread`` (v4 in mpe2 ≥ 1.2, v3 before; the one that ran is printed) with
+   N = n continuous agents, at B = 1 (one env per process is all it has).
+6. ``VMAS``: a scenario of n ``DiffDrive`` (unicycle) agents around a landmark, on CPU.
 
-    python benchmarks/bench_step.py            # full run (a few minutes on 2 cores)
-    python benchmarks/bench_step.py --quick    # smoke run (seconds)
+Also ``parallel_env()`` at n = 5 against mpe2's ``simple_spread`` parallel env (random actions,
+episodes of 1000 steps, resets included), and the adapter's own cost at B = 1: one
+``parallel_env().step`` minus one ``BatchSim.step``, ours and the previous package's.
+
+Timing: each figure is the best of ``--repeats`` rounds; within a comparison the contenders'
+rounds alternate (the subprocess's included), so that background load on a shared machine hits
+them alike and the ratios stay meaningful. Steps per round are calibrated per contender to
+about ``--round-s`` seconds. Random actions are drawn before timing and cycled. Cells with
+B·n > ``--max-agents`` are left out (said in the output), and mpe2 runs only up to
+``--mpe2-max-n`` agents (its step is quadratic in n, in Python).
+
+A peer that is not installed is reported on a ``MISSING`` line and the script exits with status
+3 (``--allow-missing``: exit 0 all the same, for smoke runs without the ``bench`` extra).
+
+    python benchmarks/bench_step.py              # full run (about 15 minutes on 2 cores)
+    python benchmarks/bench_step.py --quick      # smoke run (seconds)
+    python benchmarks/bench_step.py --threads 2  # also numba's parallel kernels on 2 threads
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import math
+import os
 import platform
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import enclosing_env
-from enclosing_env.core.config import EnclosingConfig
-from enclosing_env.core.sim import BatchSim
-
-N_AGENTS = 5
 DT = 0.05
-
+PREVIOUS_REF = "a31c44f"  # the last numpy core
+REPO = Path(__file__).resolve().parents[1]
+EXIT_MISSING = 3
 
 # ---------------------------------------------------------------------- timing
 CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
 clock = CLOCKS["wall"]
 
 
-def best_rates(contenders: dict[str, tuple[Callable[[], Any], int]], repeats: int,
-               budget_s: float | None = None) -> dict[str, float]:
-    """Best (highest) calls/s of each contender over ``repeats`` rounds of its ``steps`` calls,
-    after one warm-up call each. Rounds alternate between the contenders, so that all of them
-    meet the same background load (the ratios are what matter); ``budget_s`` cuts the rounds
-    short for slow steps."""
-    best = dict.fromkeys(contenders, np.inf)
-    for step, _ in contenders.values():
-        step()
-    t_total = time.perf_counter()
-    for _ in range(repeats):
-        for name, (step, steps) in contenders.items():
-            t0 = clock()
-            for _ in range(steps):
-                step()
-            best[name] = min(best[name], (clock() - t0) / steps)
-        if budget_s is not None and time.perf_counter() - t_total > budget_s:
-            break
-    return {name: 1.0 / t for name, t in best.items()}
-
-
-def best_rate(step: Callable[[], Any], steps: int, repeats: int, budget_s: float | None = None) -> float:
-    """``best_rates`` for one contender."""
-    return best_rates({"x": (step, steps)}, repeats, budget_s)["x"]
-
-
 def cycle(items: list[Any]) -> Callable[[], Any]:
     """A function returning the next item of ``items`` on each call, round and round."""
-    state = {"k": 0}
+    state = [0]
     n = len(items)
 
     def nxt() -> Any:
-        k = state["k"]
-        state["k"] = k + 1 if k + 1 < n else 0
+        k = state[0]
+        state[0] = k + 1 if k + 1 < n else 0
         return items[k]
 
     return nxt
+
+
+class Local:
+    """A contender timed in this process: ``step()`` runs one step; ``enter``/``leave`` run
+    around each round, outside the timed region (e.g. to switch numba's thread count)."""
+
+    def __init__(self, step: Callable[[], Any], enter: Callable[[], Any] | None = None,
+                 leave: Callable[[], Any] | None = None) -> None:
+        self.step, self.enter, self.leave = step, enter, leave
+
+    def run(self, steps: int) -> float:
+        if self.enter is not None:
+            self.enter()
+        try:
+            step = self.step
+            t0 = clock()
+            for _ in range(steps):
+                step()
+            return clock() - t0
+        finally:
+            if self.leave is not None:
+                self.leave()
+
+    def close(self) -> None:
+        pass
+
+
+class Remote:
+    """A contender timed in the previous-package subprocess (``Worker``), round by round."""
+
+    def __init__(self, worker: Worker, kind: str, B: int, n: int) -> None:
+        self.worker = worker
+        worker.call(cmd="setup", kind=kind, B=B, n=n)
+
+    def run(self, steps: int) -> float:
+        return float(self.worker.call(cmd="run", steps=steps)["seconds"])
+
+    def close(self) -> None:
+        pass
+
+
+def best_rates(contenders: dict[str, Any], repeats: int, round_s: float, budget_s: float,
+               max_steps: int = 100_000) -> tuple[dict[str, float], dict[str, int]]:
+    """Best (highest) steps/s of each contender over ``repeats`` alternating rounds of about
+    ``round_s`` seconds each (steps calibrated on one timed step after a warm-up step). Rounds
+    stop early after ``budget_s`` (at least one round is always run). Returns (rates, steps)."""
+    steps: dict[str, int] = {}
+    best: dict[str, float] = {}
+    for name, c in contenders.items():
+        c.run(1)  # warm-up: compilation, caches, first allocations
+        t1 = max(c.run(1), 1e-7)
+        steps[name] = int(min(max_steps, max(1, round(round_s / t1))))
+        best[name] = t1
+    t_start = time.perf_counter()
+    for _ in range(repeats):
+        for name, c in contenders.items():
+            best[name] = min(best[name], c.run(steps[name]) / steps[name])
+        if time.perf_counter() - t_start > budget_s:
+            break
+    return {name: 1.0 / t for name, t in best.items()}, steps
+
+
+# ---------------------------------------------------------------------- steppers (shared with the worker)
+def sim_stepper(enclosing_env: Any, B: int, n: int) -> Callable[[], None]:
+    """One ``BatchSim`` step (physical random actions, defaults otherwise), resetting at the
+    time limit. Only the API common to the previous and the current package is used."""
+    from enclosing_env.core.config import EnclosingConfig
+    from enclosing_env.core.sim import BatchSim
+
+    sim = BatchSim(EnclosingConfig(n_agents=n, dt=DT), B)
+    sim.reset(seed=0)
+    rng = np.random.default_rng(0)
+    c = sim.config
+    pool = [rng.uniform(-1, 1, (B, n, 2)) * np.array([c.v_max, c.omega_max]) for _ in range(8)]
+    nxt = cycle(pool)
+    limit = c.n_steps
+
+    def step() -> None:
+        if sim.steps >= limit:
+            sim.reset()
+        sim.step(nxt())
+
+    return step
+
+
+def parallel_stepper(env: Any, seed: int = 0) -> Callable[[], None]:
+    """One step of a PettingZoo ParallelEnv under pre-drawn random actions, resetting at the end."""
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    agents = list(env.possible_agents)
+    pool = []
+    for _ in range(64):
+        acts = {}
+        for a in agents:
+            sp = env.action_space(a)
+            acts[a] = rng.uniform(sp.low, sp.high).astype(sp.dtype)
+        pool.append(acts)
+    nxt = cycle(pool)
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(nxt())
+
+    return step
+
+
+def penv_stepper(enclosing_env: Any, n: int) -> Callable[[], None]:
+    return parallel_stepper(enclosing_env.parallel_env(n_agents=n, dt=DT, max_cycles=1000))
+
+
+def adapter_stepper(enclosing_env: Any, n: int) -> Callable[[], None]:
+    """The adapter alone: ``parallel_env().step`` with its BatchSim's ``step`` replaced by one
+    that returns a stored result (validation, scaling, dict packing and infos; no physics)."""
+    env = enclosing_env.parallel_env(n_agents=n, dt=DT, max_cycles=10**9)
+    step = parallel_stepper(env)
+    sim = env.sim
+    res = sim.step(np.zeros((1, n, 2)))
+    sim.step = lambda *args, **kwargs: res  # an instance attribute shadows the method
+    return step
+
+
+STEPPERS: dict[str, Callable[[Any, int, int], Callable[[], None]]] = {
+    "sim": lambda pkg, B, n: sim_stepper(pkg, B, n),
+    "penv": lambda pkg, B, n: penv_stepper(pkg, n),
+    "adapter": lambda pkg, B, n: adapter_stepper(pkg, n),
+}
+
+
+# ---------------------------------------------------------------------- the previous package (subprocess)
+def worker_main() -> int:
+    """The subprocess: imports the package found on PYTHONPATH (the extracted old tree) and
+    answers JSON lines: setup (build a stepper), run (time k steps), quit."""
+    import enclosing_env
+
+    global clock
+    clock = CLOCKS[os.environ.get("BENCH_CLOCK", "wall")]
+    out = sys.stdout
+    sys.stdout = sys.stderr  # nothing but the protocol on the pipe
+    out.write(json.dumps({"ready": True, "file": enclosing_env.__file__}) + "\n")
+    out.flush()
+    current: Local | None = None
+    for line in sys.stdin:
+        msg = json.loads(line)
+        try:
+            if msg["cmd"] == "quit":
+                break
+            if msg["cmd"] == "setup":
+                current = None
+                current = Local(STEPPERS[msg["kind"]](enclosing_env, msg["B"], msg["n"]))
+                reply: dict[str, Any] = {"ok": True}
+            else:
+                reply = {"seconds": current.run(int(msg["steps"]))}
+        except Exception as e:  # noqa: BLE001 - reported to the parent, which stops
+            reply = {"error": f"{type(e).__name__}: {e}"}
+        out.write(json.dumps(reply) + "\n")
+        out.flush()
+    return 0
+
+
+class Worker:
+    """The previous package (``git archive REF enclosing_env``) in a subprocess."""
+
+    def __init__(self, ref: str) -> None:
+        self.tmp = tempfile.mkdtemp(prefix="bench_prev_")
+        try:
+            archive = subprocess.run(["git", "-C", str(REPO), "archive", ref, "enclosing_env"],
+                                     capture_output=True, check=True, timeout=120).stdout
+            subprocess.run(["tar", "-x", "-C", self.tmp], input=archive, capture_output=True, check=True,
+                           timeout=120)
+        except Exception:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            raise
+        env = dict(os.environ, PYTHONPATH=self.tmp, BENCH_CLOCK=os.environ.get("BENCH_CLOCK", "wall"))
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                                     cwd=self.tmp)
+        hello = json.loads(self.proc.stdout.readline() or "{}")
+        if not hello.get("ready"):
+            self.close()
+            raise RuntimeError("the previous-package worker did not start")
+        self.file = hello["file"]
+        if not self.file.startswith(self.tmp):
+            self.close()
+            raise RuntimeError(f"the worker imported {self.file}, not the extracted {ref}")
+
+    def call(self, **msg: Any) -> dict[str, Any]:
+        self.proc.stdin.write(json.dumps(msg) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError("the previous-package worker died")
+        reply = json.loads(line)
+        if "error" in reply:
+            raise RuntimeError(f"previous-package worker: {reply['error']}")
+        return reply
+
+    def close(self) -> None:
+        try:
+            if self.proc.poll() is None:
+                self.proc.stdin.write(json.dumps({"cmd": "quit"}) + "\n")
+                self.proc.stdin.flush()
+                self.proc.wait(timeout=30)
+        except Exception:  # noqa: BLE001
+            self.proc.kill()
+        finally:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def start_worker(ref: str, notes: list[str]) -> Worker | None:
+    if shutil.which("git") is None or shutil.which("tar") is None:
+        notes.append(f"previous numpy step skipped: git or tar is not available (needs commit {ref})")
+        return None
+    probe = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}"],
+                           capture_output=True, text=True)
+    if probe.returncode != 0:
+        notes.append(f"previous numpy step skipped: commit {ref} is not in the git repository at {REPO}")
+        return None
+    try:
+        return Worker(ref)
+    except Exception as e:  # noqa: BLE001
+        notes.append(f"previous numpy step skipped: {e}")
+        return None
 
 
 # ---------------------------------------------------------------------- the numpy floor
@@ -88,10 +308,7 @@ class NumpyFloor:
     angular neighbours (ψ⁻, ψ⁺) by sorting the polar angles."""
 
     def __init__(self, B: int, n: int, dt: float, seed: int = 0) -> None:
-        rng = np.random.default_rng(seed)
-        r = rng.uniform(0.25, 6.0, (B, n))
-        a = rng.uniform(-np.pi, np.pi, (B, n))
-        self.state = np.stack([r * np.cos(a), r * np.sin(a), rng.uniform(-np.pi, np.pi, (B, n))], axis=-1)
+        self.state = initial_states(B, n, seed)
         self.dt = dt
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -118,54 +335,131 @@ class NumpyFloor:
         return d, bearing, psi_minus, psi_plus
 
 
-# ---------------------------------------------------------------------- peers
-def mpe2_stepper() -> Callable[[], None] | None:
-    try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
-        return None
-    return parallel_stepper(simple_spread_v3.parallel_env(N=N_AGENTS, continuous_actions=True, max_cycles=1000))
-
-
-def parallel_stepper(env: Any, seed: int = 0) -> Callable[[], None]:
-    """One step of a PettingZoo ParallelEnv under pre-drawn random actions, resetting at the end."""
-    env.reset(seed=seed)
+def initial_states(B: int, n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    agents = list(env.possible_agents)
-    pool = []
-    for _ in range(64):
-        acts = {}
-        for a in agents:
-            sp = env.action_space(a)
-            acts[a] = rng.uniform(sp.low, sp.high).astype(sp.dtype)
-        pool.append(acts)
-    nxt = cycle(pool)
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        env.step(nxt())
-
-    return step
+    r = rng.uniform(0.25, 6.0, (B, n))
+    a = rng.uniform(-np.pi, np.pi, (B, n))
+    return np.stack([r * np.cos(a), r * np.sin(a), rng.uniform(-np.pi, np.pi, (B, n))], axis=-1)
 
 
-def vmas_env(B: int, seed: int = 0) -> Any | None:
-    """VMAS with 5 DiffDrive agents around a landmark at the origin (collisions off: the
-    lightest VMAS world with these dynamics), or None if VMAS is not installed."""
+def random_actions(B: int, n: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    return [rng.uniform(-1, 1, (B, n, 2)) * np.array([12.0, 50.0]) for _ in range(8)]
+
+
+def floor_stepper(B: int, n: int) -> Callable[[], None]:
+    fl = NumpyFloor(B, n, DT)
+    nxt = cycle(random_actions(B, n))
+    return lambda: fl.step(nxt())
+
+
+# ---------------------------------------------------------------------- the bare compiled kernel
+_KERNELS: dict[bool, Callable[..., None]] = {}
+
+
+def bare_kernel(parallel: bool) -> Callable[..., None]:
+    """The floor's computation as one numba loop over environments and robots (compiled on
+    first use; ``parallel``: the environment loop on numba's threads)."""
+    if parallel in _KERNELS:
+        return _KERNELS[parallel]
+    import numba
+
+    two_pi, pi = 2.0 * math.pi, math.pi
+
+    def wrap(a: float) -> float:
+        r = np.fmod(a + pi, two_pi)
+        if r < 0.0:
+            r += two_pi
+        return r - pi
+
+    wrap_c = numba.njit(cache=True, nogil=True, inline="always")(wrap)
+
+    def step(state: np.ndarray, actions: np.ndarray, dt: float, d: np.ndarray, bearing: np.ndarray,
+             psi_minus: np.ndarray, psi_plus: np.ndarray) -> None:
+        B, n = state.shape[0], state.shape[1]
+        for b in numba.prange(B):
+            phi = np.empty(n)
+            for i in range(n):  # exact arc, then the target's distance and bearing (target at 0)
+                x, y, th = state[b, i, 0], state[b, i, 1], state[b, i, 2]
+                v, w = actions[b, i, 0], actions[b, i, 1]
+                h = 0.5 * dt * w
+                sinc = math.sin(h) / h if h != 0.0 else 1.0
+                chord = v * dt * sinc
+                x += chord * math.cos(th + h)
+                y += chord * math.sin(th + h)
+                th = wrap_c(th + w * dt)
+                state[b, i, 0], state[b, i, 1], state[b, i, 2] = x, y, th
+                d[b, i] = math.hypot(x, y)
+                bearing[b, i] = wrap_c(math.atan2(-y, -x) - th)
+                phi[i] = math.atan2(y, x)
+            order = np.argsort(phi)  # ψ± by sorting the polar angles
+            for k in range(n):
+                i = order[k]
+                j = order[k + 1] if k + 1 < n else order[0]
+                gap = np.fmod(phi[j] - phi[i], two_pi)
+                if gap < 0.0:
+                    gap += two_pi
+                psi_minus[b, i] = gap
+                psi_plus[b, j] = gap
+
+    _KERNELS[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(step)
+    return _KERNELS[parallel]
+
+
+def kernel_stepper(B: int, n: int, parallel: bool) -> Callable[[], None]:
+    fn = bare_kernel(parallel)
+    state = initial_states(B, n, 0)
+    d, bearing, pm, pp = (np.empty((B, n)) for _ in range(4))
+    nxt = cycle(random_actions(B, n))
+    return lambda: fn(state, nxt(), DT, d, bearing, pm, pp)
+
+
+# ---------------------------------------------------------------------- peers
+def mpe2_module() -> tuple[Any, str] | None:
+    """mpe2's simple_spread (v4 from mpe2 1.2 on, v3 before) and its name, or None."""
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            return importlib.import_module(f"mpe2.{name}"), name
+        except ImportError:
+            continue
+    return None
+
+
+def mpe2_version() -> str:
     try:
-        import torch
-        import vmas
-        from vmas.simulator.core import Agent, Landmark, World
-        from vmas.simulator.dynamics.diff_drive import DiffDrive
-        from vmas.simulator.scenario import BaseScenario
+        from importlib.metadata import version
+
+        return version("mpe2")
+    except Exception:  # noqa: BLE001
+        return "?"
+
+
+def mpe2_stepper(module: Any, n: int) -> Callable[[], None]:
+    return parallel_stepper(module.parallel_env(N=n, continuous_actions=True, max_cycles=1000))
+
+
+def vmas_available() -> bool:
+    try:
+        import torch  # noqa: F401
+        import vmas  # noqa: F401
     except ImportError:
-        return None
+        return False
+    return True
+
+
+def vmas_env(B: int, n: int, seed: int = 0) -> Any:
+    """VMAS with n DiffDrive agents around a landmark at the origin (collisions off: the lightest
+    VMAS world with these dynamics)."""
+    import torch
+    import vmas
+    from vmas.simulator.core import Agent, Landmark, World
+    from vmas.simulator.dynamics.diff_drive import DiffDrive
+    from vmas.simulator.scenario import BaseScenario
 
     class DiffDriveAround(BaseScenario):
         """n unicycles (DiffDrive: forward speed and turn rate) and a target landmark."""
 
         def make_world(self, batch_dim: int, device: Any, **kwargs: Any) -> Any:
-            n = kwargs.pop("n_agents", N_AGENTS)
             world = World(batch_dim, device, dt=DT, substeps=1)
             for i in range(n):
                 world.add_agent(Agent(name=f"robot_{i}", collide=False, u_range=[1.0, 1.0],
@@ -196,14 +490,12 @@ def vmas_env(B: int, seed: int = 0) -> Any | None:
                          seed=seed)
 
 
-def vmas_stepper(B: int) -> Callable[[], None] | None:
-    env = vmas_env(B)
-    if env is None:
-        return None
+def vmas_stepper(B: int, n: int) -> Callable[[], None]:
     import torch
 
+    env = vmas_env(B, n)
     g = torch.Generator().manual_seed(0)
-    pool = [[torch.rand(B, 2, generator=g) * 2 - 1 for _ in range(N_AGENTS)] for _ in range(8)]
+    pool = [[torch.rand(B, 2, generator=g) * 2 - 1 for _ in range(n)] for _ in range(4)]
     nxt = cycle(pool)
 
     def step() -> None:
@@ -213,36 +505,11 @@ def vmas_stepper(B: int) -> Callable[[], None] | None:
     return step
 
 
-# ---------------------------------------------------------------------- ours
-def sim_stepper(B: int, n: int) -> Callable[[], None]:
-    """One BatchSim step (physical actions, defaults otherwise), resetting at the time limit."""
-    sim = BatchSim(EnclosingConfig(n_agents=n, dt=DT), B)
-    sim.reset(seed=0)
-    rng = np.random.default_rng(0)
-    c = sim.config
-    pool = [rng.uniform(-1, 1, (B, n, 2)) * np.array([c.v_max, c.omega_max]) for _ in range(8)]
-    nxt = cycle(pool)
-    limit = c.n_steps
-
-    def step() -> None:
-        if sim.steps >= limit:
-            sim.reset()
-        sim.step(nxt())
-
-    return step
-
-
-def floor_stepper(B: int, n: int) -> Callable[[], None]:
-    fl = NumpyFloor(B, n, DT)
-    rng = np.random.default_rng(0)
-    pool = [rng.uniform(-1, 1, (B, n, 2)) * np.array([12.0, 50.0]) for _ in range(8)]
-    nxt = cycle(pool)
-    return lambda: fl.step(nxt())
-
-
 # ---------------------------------------------------------------------- report
 def fmt_rate(x: float | None) -> str:
-    return "—" if x is None else f"{x:,.0f}"
+    if x is None:
+        return "—"
+    return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.1f} k" if x >= 1e3 else f"{x:.0f}"
 
 
 def fmt_ratio(a: float | None, b: float | None) -> str:
@@ -257,96 +524,220 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line, sep, *body])
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def goal_line(what: str, value: float | None, target: float, higher: bool, unit: str = "×") -> str:
+    if value is None:
+        return f"goal  {what}: not measured"
+    ok = value >= target if higher else value <= target
+    fmt = (lambda v: f"{v:.2f}{unit}") if unit == "×" else (lambda v: f"{v:.1f} {unit}")
+    return f"goal  {what}: {fmt(value)} ({'≥' if higher else '≤'} {fmt(target)}) {'PASS' if ok else 'MISS'}"
+
+
+# ---------------------------------------------------------------------- main
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="smoke run: tiny sizes and step counts (seconds)")
-    p.add_argument("--repeats", type=int, default=None, help="timing rounds per figure (best is kept)")
+    p.add_argument("--quick", action="store_true", help="smoke run: B ∈ {1, 32}, n ∈ {5, 50}, short rounds")
+    p.add_argument("--repeats", type=int, default=None, help="timing rounds per figure, best kept (default 5; quick 2)")
+    p.add_argument("--round-s", type=float, default=None, help="seconds per contender per round (default 0.2)")
+    p.add_argument("--cell-budget-s", type=float, default=None,
+                   help="stop a cell's rounds after this many seconds (default 30)")
+    p.add_argument("--batches", type=int, nargs="+", default=None, help="batch sizes (default 1 32 1024 8192)")
+    p.add_argument("--ns", type=int, nargs="+", default=None, help="team sizes (default 5 50 500 1000)")
+    p.add_argument("--max-agents", type=int, default=600_000,
+                   help="leave out cells with B·n above this (default 600,000: a numpy step there takes a "
+                        "second or more on this machine)")
+    p.add_argument("--mpe2-max-n", type=int, default=50, help="largest N for mpe2's simple_spread (default 50)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="also time ours (enclosing_env.core.jit.set_threads) and the bare kernel on this many "
+                        "numba threads")
+    p.add_argument("--previous", default=PREVIOUS_REF,
+                   help=f"commit of the previous numpy core (default {PREVIOUS_REF})")
+    p.add_argument("--no-previous", action="store_true", help="skip the previous-package subprocess")
     p.add_argument("--torch-threads", type=int, default=1,
-                   help="torch threads for VMAS (default 1: one core, as numpy uses here)")
+                   help="torch threads for VMAS (default 1: one core, as ours uses by default)")
     p.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
-                   help="wall: elapsed time (default); cpu: this process's CPU time, steadier on a "
-                        "machine shared with other jobs (it does not count time spent descheduled)")
+                   help="wall: elapsed time (default); cpu: each process's CPU time, steadier on a machine "
+                        "shared with other jobs")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="exit 0 even when mpe2 or VMAS is missing (still reported on a MISSING line)")
     p.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.worker:
+        return worker_main()
+
     global clock
     clock = CLOCKS[args.clock]
+    os.environ["BENCH_CLOCK"] = args.clock
     quick = args.quick
-    repeats = args.repeats or (1 if quick else 5)
-    batches = (1, 32) if quick else (1, 32, 1024, 8192)
-    ns = (5, 50) if quick else (5, 50, 500, 1000)
+    repeats = args.repeats or (2 if quick else 5)
+    round_s = args.round_s or (0.01 if quick else 0.2)
+    budget_s = args.cell_budget_s or (2.0 if quick else 30.0)
+    batches = args.batches or ([1, 32] if quick else [1, 32, 1024, 8192])
+    ns = args.ns or ([5, 50] if quick else [5, 50, 500, 1000])
     notes: list[str] = []
-    out: dict[str, Any] = {"quick": quick, "repeats": repeats, "clock": args.clock}
+    missing: list[str] = []
+
+    import enclosing_env
 
     try:
         import torch
 
         torch.set_num_threads(args.torch_threads)
-        out["torch_threads"] = args.torch_threads
     except ImportError:
         pass
-    print(f"enclosing-env {enclosing_env.__version__}, numpy {np.__version__}, Python {platform.python_version()}, "
-          f"{platform.machine()}, best of {repeats} round(s), {args.clock} clock{' (quick)' if quick else ''}")
+    import numba
 
-    # 1. ParallelEnv against mpe2
-    pz_steps = 50 if quick else 1000
-    contenders = {"ours": (parallel_stepper(enclosing_env.parallel_env(n_agents=N_AGENTS, dt=DT, max_cycles=1000)),
-                           pz_steps)}
-    mpe_step = mpe2_stepper()
-    if mpe_step is None:
-        notes.append("mpe2 is not installed (pip install mpe2): its row is skipped")
+    out: dict[str, Any] = {"quick": quick, "repeats": repeats, "round_s": round_s, "clock": args.clock,
+                           "package": enclosing_env.__file__, "dt": DT}
+    print(f"enclosing-env {enclosing_env.__version__} ({Path(enclosing_env.__file__).parent}), numpy {np.__version__}, "
+          f"numba {numba.__version__}, Python {platform.python_version()}, {platform.machine()}, "
+          f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; best of {repeats} round(s) of ~{round_s:g} s, "
+          f"{args.clock} clock{' (quick)' if quick else ''}")
+
+    set_threads = None
+    if args.threads is not None:
+        try:
+            from enclosing_env.core.jit import set_threads
+        except ImportError:
+            notes.append("--threads: this package has no enclosing_env.core.jit.set_threads; ours runs serial only")
+    threads = args.threads
+
+    mpe = mpe2_module()
+    if mpe is None:
+        missing.append("mpe2 (pip install -e '.[bench]'): the mpe2 rows are not measured")
     else:
-        contenders["mpe2"] = (mpe_step, pz_steps)
-    rates = best_rates(contenders, repeats)
-    ours_pz, mpe = rates["ours"], rates.get("mpe2")
-    print("\nParallelEnv, n = 5, random actions (env-steps/s; episodes of 1000 steps, resets included)")
-    print(table(["environment", "env-steps/s", "µs/step"],
-                [["enclosing_env.parallel_env()", fmt_rate(ours_pz), f"{1e6 / ours_pz:.0f}"],
-                 ["mpe2 simple_spread_v3 (N=5, continuous)", fmt_rate(mpe),
-                  "—" if mpe is None else f"{1e6 / mpe:.0f}"]]))
-    if mpe is not None:
-        print(f"ours / mpe2 = {ours_pz / mpe:.2f}× (target ≥ 5×)")
-    out["parallel_env"] = {"ours": ours_pz, "mpe2": mpe}
+        print(f"mpe2 {mpe2_version()}: {mpe[1]}")
+    has_vmas = vmas_available()
+    if not has_vmas:
+        missing.append("vmas (pip install -e '.[bench]'): the VMAS columns are not measured")
+    worker = None if args.no_previous else start_worker(args.previous, notes)
+    if args.no_previous:
+        notes.append("previous numpy step skipped (--no-previous)")
+    if worker is not None:
+        print(f"previous numpy step: commit {args.previous}, imported from {worker.file} (subprocess)")
+    out["previous"] = None if worker is None else args.previous
+    out["mpe2"] = None if mpe is None else {"module": mpe[1], "version": mpe2_version()}
 
-    # 2. BatchSim against the floor and VMAS
-    rows, out["batch"] = [], {}
-    vmas_missing = False
-    for B in batches:
-        steps = max(2, (20 if quick else 1000) * 32 // max(B, 32))
-        contenders = {"ours": (sim_stepper(B, N_AGENTS), steps), "floor": (floor_stepper(B, N_AGENTS), steps)}
-        vm_step = None if vmas_missing else vmas_stepper(B)
-        if vm_step is None and not vmas_missing:
-            vmas_missing = True
-            notes.append("vmas is not installed (pip install vmas): its column is skipped")
-        if vm_step is not None:
-            contenders["vmas"] = (vm_step, max(2, steps // 4))
-        rates = {k: B * N_AGENTS * v for k, v in best_rates(contenders, repeats, 1.0 if quick else 30.0).items()}
-        ours, floor, vm = rates["ours"], rates["floor"], rates.get("vmas")
-        rows.append([str(B), fmt_rate(ours), fmt_rate(floor), fmt_ratio(ours, floor),
-                     fmt_rate(vm), fmt_ratio(ours, vm)])
-        out["batch"][B] = {"ours": ours, "floor": floor, "vmas": vm}
-    print(f"\nBatchSim, n = {N_AGENTS} (agent-steps/s); VMAS on CPU, {args.torch_threads} torch thread(s)")
-    print(table(["B", "BatchSim", "numpy floor", "ours/floor", "VMAS DiffDrive", "ours/VMAS"], rows))
+    try:
+        # 1. ParallelEnv against mpe2, and the adapter's own cost
+        print("\nParallelEnv, n = 5, random actions (episodes of 1000 steps, resets included)")
+        kinds = {"penv": "parallel_env().step", "sim": "BatchSim.step (B = 1)",
+                 "adapter": "adapter alone (BatchSim.step stubbed)"}
+        contenders: dict[str, Any] = {k: Local(STEPPERS[k](enclosing_env, 1, 5)) for k in kinds}
+        if mpe is not None:
+            contenders["mpe2"] = Local(mpe2_stepper(mpe[0], 5))
+        rates, _ = best_rates(contenders, repeats, round_s, budget_s)
+        prev: dict[str, float] = {}
+        if worker is not None:  # kind by kind, each against ours (the worker holds one stepper)
+            for k in kinds:
+                r, _ = best_rates({"ours": contenders[k], "prev": Remote(worker, k, 1, 5)}, repeats, round_s, budget_s)
+                prev[k] = r["prev"]
+                rates[k] = max(rates[k], r["ours"])
+        us = {k: 1e6 / v for k, v in rates.items()}
+        rows = [[f"ours: {label}", fmt_rate(rates[k]), f"{us[k]:.1f}",
+                 fmt_rate(prev.get(k)), "—" if k not in prev else f"{1e6 / prev[k]:.1f}",
+                 fmt_ratio(rates[k], prev.get(k))] for k, label in kinds.items()]
+        rows.append([f"mpe2 {mpe[1] if mpe else 'simple_spread'} (N=5, continuous)",
+                     fmt_rate(rates.get("mpe2")), f"{us['mpe2']:.1f}" if "mpe2" in us else "MISSING", "", "", ""])
+        print(table(["environment", "steps/s", "µs/step", f"at {args.previous}", "µs/step", "speed-up"], rows))
+        pz_ratio = rates["penv"] / rates["mpe2"] if "mpe2" in rates else None
+        if pz_ratio is not None:
+            print(f"parallel_env() / mpe2 = {pz_ratio:.2f}×")
+        out["parallel_env"] = {"ours_us": {k: us[k] for k in kinds}, "mpe2_us": us.get("mpe2"),
+                               "previous_us": {k: 1e6 / v for k, v in prev.items()} or None,
+                               "ours": rates["penv"], "mpe2": rates.get("mpe2"), "ratio_mpe2": pz_ratio}
 
-    # 3. time per step at B = 1
-    rows, out["per_step_B1"] = [], {}
-    for n in ns:
-        steps = 10 if quick else max(50, 20000 // n)
-        env = enclosing_env.parallel_env(n_agents=n, dt=DT, max_cycles=1000)
-        rates = best_rates({"sim": (sim_stepper(1, n), steps), "env": (parallel_stepper(env), steps)}, repeats)
-        t_sim, t_env = 1e3 / rates["sim"], 1e3 / rates["env"]
-        rows.append([str(n), f"{t_sim:.3f}", f"{t_env:.3f}"])
-        out["per_step_B1"][n] = {"batchsim_ms": t_sim, "parallel_env_ms": t_env}
-    print("\nOne step at B = 1 (ms)")
-    print(table(["n", "BatchSim.step", "parallel_env().step"], rows))
+        # 2. the grid
+        out["grid"] = {}
+        skipped_cells: list[str] = []
+        for n in ns:
+            rows = []
+            out["grid"][n] = {}
+            for B in batches:
+                if B * n > args.max_agents:
+                    skipped_cells.append(f"B={B}·n={n}")
+                    continue
+                cont: dict[str, Any] = {"ours": Local(sim_stepper(enclosing_env, B, n))}
+                if worker is not None:
+                    cont["previous"] = Remote(worker, "sim", B, n)
+                cont["floor"] = Local(floor_stepper(B, n))
+                cont["kernel"] = Local(kernel_stepper(B, n, parallel=False))
+                if threads is not None:
+                    def enter_k(t: int = threads) -> None:
+                        numba.set_num_threads(t)
+
+                    cont[f"kernel {threads}T"] = Local(kernel_stepper(B, n, parallel=True), enter_k)
+                    if set_threads is not None:
+                        cont[f"ours {threads}T"] = Local(sim_stepper(enclosing_env, B, n),
+                                                         lambda t=threads, st=set_threads: st(t),
+                                                         lambda st=set_threads: st(1))
+                if has_vmas:
+                    cont["vmas"] = Local(vmas_stepper(B, n))
+                if mpe is not None and B == 1 and n <= args.mpe2_max_n:
+                    cont["mpe2"] = Local(mpe2_stepper(mpe[0], n))
+                t0 = time.perf_counter()
+                rates, steps = best_rates(cont, repeats, round_s, budget_s)
+                agent_rates = {k: v * B * n for k, v in rates.items()}
+                out["grid"][n][B] = {"agent_steps_per_s": agent_rates, "steps_per_round": steps,
+                                     "us_per_step_ours": 1e6 / rates["ours"], "seconds": time.perf_counter() - t0}
+                a = agent_rates
+                row = [str(B), fmt_rate(a["ours"]), f"{1e6 / rates['ours']:.1f}",
+                       fmt_rate(a.get("previous")), fmt_ratio(a["ours"], a.get("previous")),
+                       fmt_rate(a["floor"]), fmt_ratio(a["ours"], a["floor"]),
+                       fmt_rate(a["kernel"]), fmt_ratio(a["ours"], a["kernel"])]
+                if threads is not None:
+                    row += [fmt_rate(a.get(f"ours {threads}T")), fmt_rate(a.get(f"kernel {threads}T"))]
+                row += [fmt_rate(a.get("vmas")), fmt_ratio(a["ours"], a.get("vmas")),
+                        fmt_rate(a.get("mpe2")), fmt_ratio(a["ours"], a.get("mpe2"))]
+                rows.append(row)
+                for c in cont.values():
+                    c.close()
+            if not rows:
+                continue
+            header = ["B", "ours", "µs/step", "previous", "ours/prev", "numpy floor", "ours/floor",
+                      "bare kernel", "ours/kernel"]
+            if threads is not None:
+                header += [f"ours {threads}T", f"kernel {threads}T"]
+            header += ["VMAS", "ours/VMAS", "mpe2", "ours/mpe2"]
+            print(f"\nn = {n}: agent-steps/s (µs/step: one BatchSim.step of ours); VMAS on CPU, "
+                  f"{args.torch_threads} torch thread(s); mpe2 at B = 1, N ≤ {args.mpe2_max_n}")
+            print(table(header, rows), flush=True)
+        if skipped_cells:
+            notes.append(f"cells left out (B·n > --max-agents {args.max_agents:,}): {', '.join(skipped_cells)}")
+        out["skipped_cells"] = skipped_cells
+
+        # 3. the goals (issue 15)
+        print()
+        g5 = out["grid"].get(5, {})
+        print(goal_line("parallel_env() / mpe2 simple_spread, n = 5", pz_ratio, 15.0, True))
+        b1 = g5.get(1)
+        print(goal_line("BatchSim.step at B = 1, n = 5", b1 and b1["us_per_step_ours"], 10.0, False, "µs"))
+        b1024 = g5.get(1024)
+        if b1024 is not None:
+            a = b1024["agent_steps_per_s"]
+            print(goal_line("B = 1024, n = 5: ours / bare kernel (one thread)", a["ours"] / a["kernel"], 0.60, True))
+            print(goal_line("B = 1024, n = 5: ours / VMAS", a["ours"] / a["vmas"] if "vmas" in a else None, 3.0, True))
+        b8192 = g5.get(8192)
+        if b8192 is not None:
+            a = b8192["agent_steps_per_s"]
+            print(goal_line("B = 8192, n = 5: ours / VMAS", a["ours"] / a["vmas"] if "vmas" in a else None, 1.5, True))
+    finally:
+        if worker is not None:
+            worker.close()
 
     for note in notes:
         print(f"note: {note}")
-    out["notes"] = notes
+    for m in missing:
+        print(f"MISSING: {m}")
+    out["notes"], out["missing"] = notes, missing
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)
-    return out
+    if missing and not args.allow_missing:
+        print(f"exit status {EXIT_MISSING}: a peer is missing (--allow-missing to accept)", file=sys.stderr)
+        return EXIT_MISSING
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))
