@@ -1,9 +1,9 @@
 """Benchmark of the batched evaluation: the hybrid law over many episodes in BatchSim.
 
-Target (issue 4): 1,000 episodes of 60 s at dt = 0.01 (6,000 steps each) with n = 5 in at most
-60 s of wall time on a 2-core machine. Prints episodes/s, agent-steps/s and the share of the time
-spent in the policy (the rest is BatchSim.step — dynamics, sensing, observation, reward — and the
-metric accumulation).
+Goal (issue 15, the compiled core): 1,000 episodes of 60 s at dt = 0.01 (6,000 steps each) with
+n = 5 in at most 5 s of wall time on a 2-core machine (issue 4's target was 60 s). Prints
+episodes/s, agent-steps/s and the share of the time spent in the policy (the rest is
+BatchSim.step — dynamics, sensing, observation, reward — and the metric accumulation).
 
     python benchmarks/bench_eval.py            # the target case
     python benchmarks/bench_eval.py --quick    # CI smoke run (seconds)
@@ -26,7 +26,7 @@ from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.evaluation import evaluate, summarize
 from enclosing_env.policies.hybrid import HybridPolicy
 
-TARGET_S = 60.0
+TARGET_S = 5.0
 
 
 class TimedPolicy:
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{s['convergence_time_median']:.3g} s")
     target_case = (args.episodes, cfg.n_steps, cfg.n_agents) == (1000, 6000, 5)
     if target_case:
-        print(f"  target: <= {TARGET_S:g} s for this case: {'PASS' if wall <= TARGET_S else 'FAIL'}")
+        print(f"  goal: <= {TARGET_S:g} s for this case: {wall:.2f} s, {'PASS' if wall <= TARGET_S else 'MISS'}")
     if prof is not None:
         print()
         pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(20)

@@ -6,7 +6,8 @@ Paths (parameter sharing: one policy, one SB3 slot per robot per environment):
 * ``EnclosingVecEnv``: B environments of n = 5 robots in one BatchSim (B·n slots).
 * SuperSuit on our ParallelEnv: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(B,
   base_class="stable_baselines3")``, the usual PettingZoo recipe.
-* SuperSuit on mpe2's ``simple_spread_v3`` (N = 5, continuous), the peer, when installed.
+* SuperSuit on mpe2's ``simple_spread`` (``_v4`` in mpe2 ≥ 1.2, ``_v3`` before; N = 5, continuous),
+  the peer, when installed.
 
 The environment's time is measured by a thin VecEnv wrapper right above each path (its
 ``reset`` and ``step_wait``: everything the learner waits for). PPO settings are baselines/README.md's
@@ -75,6 +76,18 @@ def make_adapter(B: int, quick: bool) -> Any:
     from enclosing_env.vector import EnclosingVecEnv
 
     return EnclosingVecEnv(enclosing_config(quick), batch_size=B, seed=0)
+
+
+def mpe2_simple_spread() -> tuple[Any, str] | None:
+    """mpe2's simple_spread module and its name (v4 from mpe2 1.2 on, v3 before), or None."""
+    import importlib
+
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            return importlib.import_module(f"mpe2.{name}"), name
+        except ImportError:
+            continue
+    return None
 
 
 def make_supersuit(par_env_fn: Callable[[], Any], B: int) -> Any:
@@ -151,15 +164,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         cfg = enclosing_config(quick)
         paths.append(("SuperSuit + enclosing_env.parallel_env()",
                       lambda: make_supersuit(lambda: enclosing_env.parallel_env(config=cfg), B), None))
-        try:
-            from mpe2 import simple_spread_v3
-
+        spread = mpe2_simple_spread()
+        if spread is not None:
+            module, spread_name = spread
             cycles = 40 if quick else 400  # the same episode length in steps as ours
-            paths.append(("SuperSuit + mpe2 simple_spread_v3",
-                          lambda: make_supersuit(lambda: simple_spread_v3.parallel_env(
+            paths.append((f"SuperSuit + mpe2 {spread_name}",
+                          lambda: make_supersuit(lambda: module.parallel_env(
                               N=N_AGENTS, continuous_actions=True, max_cycles=cycles), B), None))
-        except ImportError:
-            paths.append(("SuperSuit + mpe2 simple_spread_v3", None, "mpe2 is not installed (pip install mpe2)"))
+        else:
+            paths.append(("SuperSuit + mpe2 simple_spread", None, "mpe2 is not installed (pip install mpe2)"))
     except ImportError:
         paths.append(("SuperSuit paths", None, "supersuit is not installed (pip install supersuit)"))
 
@@ -180,7 +193,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if r is not ours and ours is not None:
             print(f"{paths[0][0]} / {name}: {ours['timesteps_per_s'] / r['timesteps_per_s']:.2f}× timesteps/s")
     if ours is not None:
-        print(f"environment share through our adapter: {100 * ours['env_share']:.1f} % (target ≤ 15 %)")
+        print(f"environment share through our adapter: {100 * ours['env_share']:.1f} % (goal ≤ 5 %, issue 15)")
     for note in notes:
         print(f"note: {note}")
     out["notes"] = notes

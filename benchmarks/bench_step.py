@@ -49,11 +49,14 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
+from numba import prange
 
 DT = 0.05
 PREVIOUS_REF = "a31c44f"  # the last numpy core
@@ -354,60 +357,59 @@ def floor_stepper(B: int, n: int) -> Callable[[], None]:
 
 
 # ---------------------------------------------------------------------- the bare compiled kernel
-_KERNELS: dict[bool, Callable[..., None]] = {}
+TWO_PI = 2.0 * math.pi
 
 
-def bare_kernel(parallel: bool) -> Callable[..., None]:
-    """The floor's computation as one numba loop over environments and robots (compiled on
-    first use; ``parallel``: the environment loop on numba's threads)."""
-    if parallel in _KERNELS:
-        return _KERNELS[parallel]
-    import numba
+def _wrap(a: float) -> float:
+    """a wrapped to [−π, π) (as the floor's np.mod expression)."""
+    r = np.fmod(a + math.pi, TWO_PI)
+    if r < 0.0:
+        r += TWO_PI
+    return r - math.pi
 
-    two_pi, pi = 2.0 * math.pi, math.pi
 
-    def wrap(a: float) -> float:
-        r = np.fmod(a + pi, two_pi)
-        if r < 0.0:
-            r += two_pi
-        return r - pi
+def _bare_step(state: np.ndarray, actions: np.ndarray, dt: float, d: np.ndarray, bearing: np.ndarray,
+               psi_minus: np.ndarray, psi_plus: np.ndarray) -> None:
+    """The floor's computation as one loop over environments and robots: the exact arc, the
+    target's distance and bearing (target at the origin), ψ± by sorting the polar angles."""
+    B, n = state.shape[0], state.shape[1]
+    for b in prange(B):
+        phi = np.empty(n)
+        for i in range(n):
+            x, y, th = state[b, i, 0], state[b, i, 1], state[b, i, 2]
+            v, w = actions[b, i, 0], actions[b, i, 1]
+            h = 0.5 * dt * w
+            sinc = math.sin(h) / h if h != 0.0 else 1.0
+            chord = v * dt * sinc
+            x += chord * math.cos(th + h)
+            y += chord * math.sin(th + h)
+            th = _wrap(th + w * dt)
+            state[b, i, 0], state[b, i, 1], state[b, i, 2] = x, y, th
+            d[b, i] = math.hypot(x, y)
+            bearing[b, i] = _wrap(math.atan2(-y, -x) - th)
+            phi[i] = math.atan2(y, x)
+        order = np.argsort(phi)
+        for k in range(n):
+            i = order[k]
+            j = order[k + 1] if k + 1 < n else order[0]
+            gap = np.fmod(phi[j] - phi[i], TWO_PI)
+            if gap < 0.0:
+                gap += TWO_PI
+            psi_minus[b, i] = gap
+            psi_plus[b, j] = gap
 
-    wrap_c = numba.njit(cache=True, nogil=True, inline="always")(wrap)
 
-    def step(state: np.ndarray, actions: np.ndarray, dt: float, d: np.ndarray, bearing: np.ndarray,
-             psi_minus: np.ndarray, psi_plus: np.ndarray) -> None:
-        B, n = state.shape[0], state.shape[1]
-        for b in numba.prange(B):
-            phi = np.empty(n)
-            for i in range(n):  # exact arc, then the target's distance and bearing (target at 0)
-                x, y, th = state[b, i, 0], state[b, i, 1], state[b, i, 2]
-                v, w = actions[b, i, 0], actions[b, i, 1]
-                h = 0.5 * dt * w
-                sinc = math.sin(h) / h if h != 0.0 else 1.0
-                chord = v * dt * sinc
-                x += chord * math.cos(th + h)
-                y += chord * math.sin(th + h)
-                th = wrap_c(th + w * dt)
-                state[b, i, 0], state[b, i, 1], state[b, i, 2] = x, y, th
-                d[b, i] = math.hypot(x, y)
-                bearing[b, i] = wrap_c(math.atan2(-y, -x) - th)
-                phi[i] = math.atan2(y, x)
-            order = np.argsort(phi)  # ψ± by sorting the polar angles
-            for k in range(n):
-                i = order[k]
-                j = order[k + 1] if k + 1 < n else order[0]
-                gap = np.fmod(phi[j] - phi[i], two_pi)
-                if gap < 0.0:
-                    gap += two_pi
-                psi_minus[b, i] = gap
-                psi_plus[b, j] = gap
-
-    _KERNELS[parallel] = numba.njit(cache=True, nogil=True, parallel=parallel)(step)
-    return _KERNELS[parallel]
+# Compiled on first call (cache=True: once per machine). The threaded twin is the same code under
+# another name, so that numba's cache keeps the two compilations apart.
+_wrap = numba.njit(cache=True, nogil=True, inline="always")(_wrap)
+_threads_py = types.FunctionType(_bare_step.__code__, globals(), "_bare_step_threads")
+_threads_py.__qualname__ = "_bare_step_threads"
+_KERNELS: dict[bool, Any] = {False: numba.njit(cache=True, nogil=True)(_bare_step),
+                             True: numba.njit(cache=True, nogil=True, parallel=True)(_threads_py)}
 
 
 def kernel_stepper(B: int, n: int, parallel: bool) -> Callable[[], None]:
-    fn = bare_kernel(parallel)
+    fn = _KERNELS[parallel]
     state = initial_states(B, n, 0)
     d, bearing, pm, pp = (np.empty((B, n)) for _ in range(4))
     nxt = cycle(random_actions(B, n))
@@ -440,8 +442,7 @@ def mpe2_stepper(module: Any, n: int) -> Callable[[], None]:
 
 def vmas_available() -> bool:
     try:
-        import torch  # noqa: F401
-        import vmas  # noqa: F401
+        import vmas  # noqa: F401  (first: it needs torch, the slow import)
     except ImportError:
         return False
     return True
@@ -579,14 +580,6 @@ def main(argv: list[str] | None = None) -> int:
 
     import enclosing_env
 
-    try:
-        import torch
-
-        torch.set_num_threads(args.torch_threads)
-    except ImportError:
-        pass
-    import numba
-
     out: dict[str, Any] = {"quick": quick, "repeats": repeats, "round_s": round_s, "clock": args.clock,
                            "package": enclosing_env.__file__, "dt": DT}
     print(f"enclosing-env {enclosing_env.__version__} ({Path(enclosing_env.__file__).parent}), numpy {np.__version__}, "
@@ -608,7 +601,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"mpe2 {mpe2_version()}: {mpe[1]}")
     has_vmas = vmas_available()
-    if not has_vmas:
+    if has_vmas:
+        import torch
+
+        torch.set_num_threads(args.torch_threads)
+    else:
         missing.append("vmas (pip install -e '.[bench]'): the VMAS columns are not measured")
     worker = None if args.no_previous else start_worker(args.previous, notes)
     if args.no_previous:
