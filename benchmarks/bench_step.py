@@ -594,6 +594,10 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             notes.append("--threads: this package has no enclosing_env.core.jit.set_threads; ours runs serial only")
     threads = args.threads
+    if threads is not None and args.clock == "cpu":
+        notes.append("--clock cpu: the threaded columns count the CPU time of all threads (not their "
+                     "throughput); time them with the wall clock")
+    t_run = time.perf_counter()
 
     mpe = mpe2_module()
     if mpe is None:
@@ -722,6 +726,7 @@ def main(argv: list[str] | None = None) -> int:
         if worker is not None:
             worker.close()
 
+    print(f"\ntotal {time.perf_counter() - t_run:.0f} s")
     for note in notes:
         print(f"note: {note}")
     for m in missing:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from .core.config import EnclosingConfig
-from .core.dynamics import saturate_to
 
 
 class ActionScaler:
@@ -21,16 +20,16 @@ class ActionScaler:
         self.normalized = config.action_mode == "normalized"
         self.scale = np.array(config.action_scale or (config.v_max, config.omega_max), dtype=np.float64)
         self.scale.flags.writeable = False
-        self._high = np.ones(2)
-        self._low = -self._high
 
     def to_physical(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(physical actions, mask of actions clipped to [−1, 1]² or None) for validated float
-        actions (..., 2)."""
+        """(physical actions, mask (...) of actions clipped to [−1, 1]² or None) for validated
+        (finite) float actions (..., 2). A finite action is clipped exactly where some |a_k| > 1;
+        minimum(maximum(·)) is ``np.clip`` without its Python-level dispatch (B = 1 adapters)."""
         if not self.normalized:
             return actions, None
-        a, clipped = saturate_to(actions, self._low, self._high)
-        return a * self.scale, clipped
+        m = np.abs(actions)
+        clipped = (m[..., 0] > 1.0) | (m[..., 1] > 1.0)  # a reduction over a last axis of 2 is slow
+        return np.minimum(np.maximum(actions, -1.0), 1.0) * self.scale, clipped
 
     def to_normalized(self, physical: np.ndarray) -> np.ndarray:
         """The inverse map (no clipping): what a normalised policy would emit for ``physical``."""
