@@ -537,8 +537,8 @@ def goal_line(what: str, value: float | None, target: float, higher: bool, unit:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="smoke run: B ∈ {1, 32}, n ∈ {5, 50}, short rounds")
-    p.add_argument("--repeats", type=int, default=None, help="timing rounds per figure, best kept (default 5; quick 2)")
-    p.add_argument("--round-s", type=float, default=None, help="seconds per contender per round (default 0.2)")
+    p.add_argument("--repeats", type=int, default=None, help="timing rounds per figure, best kept (default 7; quick 2)")
+    p.add_argument("--round-s", type=float, default=None, help="seconds per contender per round (default 0.1)")
     p.add_argument("--cell-budget-s", type=float, default=None,
                    help="stop a cell's rounds after this many seconds (default 30)")
     p.add_argument("--batches", type=int, nargs="+", default=None, help="batch sizes (default 1 32 1024 8192)")
@@ -570,8 +570,8 @@ def main(argv: list[str] | None = None) -> int:
     clock = CLOCKS[args.clock]
     os.environ["BENCH_CLOCK"] = args.clock
     quick = args.quick
-    repeats = args.repeats or (2 if quick else 5)
-    round_s = args.round_s or (0.01 if quick else 0.2)
+    repeats = args.repeats or (2 if quick else 7)
+    round_s = args.round_s or (0.01 if quick else 0.1)
     budget_s = args.cell_budget_s or (2.0 if quick else 30.0)
     batches = args.batches or ([1, 32] if quick else [1, 32, 1024, 8192])
     ns = args.ns or ([5, 50] if quick else [5, 50, 500, 1000])
@@ -616,6 +616,8 @@ def main(argv: list[str] | None = None) -> int:
         notes.append("previous numpy step skipped (--no-previous)")
     if worker is not None:
         print(f"previous numpy step: commit {args.previous}, imported from {worker.file} (subprocess)")
+    elif not args.no_previous:
+        print(f"{notes[-1]} (its column stays empty)")
     out["previous"] = None if worker is None else args.previous
     out["mpe2"] = None if mpe is None else {"module": mpe[1], "version": mpe2_version()}
 
