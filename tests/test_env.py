@@ -173,6 +173,24 @@ def test_infos_have_documented_keys():
     assert team_keys <= set(info["robot_0"]["team"])
 
 
+def test_step_outputs_are_plain_values_matching_the_step_result():
+    """The packed dicts (fast paths of the adapter) hold plain Python values equal to the core's
+    arrays, robot by robot; a huge finite action (its sum overflows) still takes the exact path."""
+    e = enclosing_env.parallel_env()
+    e.reset(seed=3)
+    acts = {a: np.array([1e308, 1e308]) for a in e.agents}  # finite; their sum is inf
+    obs, rew, term, trunc, info = e.step(acts)
+    res = e._last
+    for i, a in enumerate(e.possible_agents):
+        assert np.array_equal(obs[a], res.obs[0, i]) and rew[a] == res.reward[0, i]
+        assert type(rew[a]) is float and term[a] is False and trunc[a] is False
+        comps = info[a]["reward_components"]
+        assert type(comps) is dict and comps == {k: v[0, i] for k, v in res.components.items()}
+        assert all(type(v) is float for v in comps.values())
+        assert info[a]["action_clipped"] is True and info[a]["clip_count"] == 1
+        assert type(info[a]) is dict and info[a]["team"] is info["robot_0"]["team"]
+
+
 def test_formation_reward_is_maximal_on_the_orbit():
     n, R = 4, 3.0
     phi = np.arange(n) * 2 * np.pi / n
