@@ -8,7 +8,6 @@ BatchSim with B = 1; the SB3 adapter and the evaluation use B in the thousands.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -164,8 +163,8 @@ class BatchSim:
         else:
             with using_threads(self.threads):
                 self.world, res = core_step.step(self.config, self.world, a)
-        if pre_clipped is not None:
-            res = _with_clipped(res, res.clipped | pre_clipped)
+        if pre_clipped is not None:  # the step's own fresh mask: merged in place, no new record
+            np.logical_or(res.clipped, pre_clipped, out=res.clipped)
         self.steps = self.world.steps
         self.clip_count += res.clipped
         self.measurements, self.observed, self.team = res.measurements, res.observed, res.team
@@ -197,7 +196,3 @@ class BatchSim:
     def time(self) -> float:
         """Simulated time (s) since the reset."""
         return self.steps * self.config.dt
-
-
-def _with_clipped(res: StepResult, clipped: np.ndarray) -> StepResult:
-    return dataclasses.replace(res, clipped=clipped)
