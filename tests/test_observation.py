@@ -57,7 +57,7 @@ def test_nearest_robot_features():
 def _obs_reference(m, obs_mode, R):
     """Each robot's observation from the module docstring, in numpy float64, rounded to float32
     once per field (the learner features from the float32 raw readings)."""
-    from enclosing_env.core.observation import NN_SCALE, FINE_SCALE
+    from enclosing_env.core.observation import FINE_SCALE, NN_SCALE
 
     f32 = np.float32
     s, rl = m.target_sensed, m.relay

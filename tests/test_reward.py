@@ -9,8 +9,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from enclosing_env.core.config import EnclosingConfig, RewardWeights
-from enclosing_env.core.reward import (FINE, PROX_FAR, PROX_SPAN, REWARD_COMPONENTS, effective_psi_minus,
-                                       reward_components, total_reward)
+from enclosing_env.core.reward import (
+    FINE,
+    PROX_FAR,
+    PROX_SPAN,
+    REWARD_COMPONENTS,
+    effective_psi_minus,
+    reward_components,
+    total_reward,
+)
 from enclosing_env.core.sensing import sense
 
 
