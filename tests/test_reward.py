@@ -139,3 +139,25 @@ def test_parallel_reward_is_the_serial_one(threads):
         jit.set_threads(prev)
     for k in REWARD_COMPONENTS:
         np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_inline_functions_give_the_batch_results():
+    """The per-robot functions a fused step calls: the same bits as the batch functions."""
+    from enclosing_env.core.reward import _robot_reward, _total, _weight_vector
+
+    cfg = EnclosingConfig(n_agents=4)
+    rng = np.random.default_rng(5)
+    m = sense(rng.normal(size=(3, 4, 3)) * 4, cfg.R, cfg.r0, (0.0, 0.0), nearest=True)
+    d_prev, v = m.d + rng.normal(size=(3, 4)) * 0.1, rng.normal(size=(3, 4))
+    comps = reward_components(m, d_prev, v, cfg)
+    for w in (RewardWeights(), RewardWeights.rl()):
+        tot = total_reward(comps, w)
+        for b in range(3):
+            for i in range(4):
+                r = _robot_reward(m.y_e[b, i], m.theta_e[b, i], m.in_range[b, i], m.sep.has_neighbour[b, i],
+                                  m.sep.psi_minus[b, i], m.sep.psi_plus[b, i], m.in_d0[b, i], m.d[b, i],
+                                  d_prev[b, i], v[b, i], m.nearest.flag[b, i], m.nearest.dist[b, i], 4.0, True,
+                                  cfg.R, cfg.r0, cfg.v_max * cfg.dt, cfg.reward_weights.speed_ref)
+                assert len(r) == len(REWARD_COMPONENTS)
+                np.testing.assert_array_equal(np.array(r), comps.stack[:, b, i])
+                assert _total(r, _weight_vector(w)) == tot[b, i]

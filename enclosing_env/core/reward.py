@@ -148,28 +148,42 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
 
 
 @inline
+def _add_term(acc: float, c: float, w: float, first: bool) -> float:
+    """acc + w·c, the sum's next term: w·c is c itself when w = 1, and the first term is added to
+    0.0 as a zero-initialised sum did (which turns −0.0 into +0.0)."""
+    t = c if w == 1.0 else w * c
+    return t + 0.0 if first else acc + t
+
+
+@inline
 def _total(r, w: np.ndarray) -> float:
-    """Σ_k w_k·r_k over components ``r`` (a tuple or a vector, in the order of ``w``), zero
-    weights skipped: w·c is c itself when w = 1, and the first term is added to 0.0 as a
-    zero-initialised sum did (which turns −0.0 into +0.0)."""
+    """Σ_k w_k·r_k over one robot's components ``r`` (a tuple or a vector, in the order of ``w``),
+    zero weights skipped (``_add_term``)."""
     acc = 0.0
     first = True
     for k in range(w.shape[0]):
-        wk = w[k]
-        if wk != 0.0:
-            t = r[k] if wk == 1.0 else wk * r[k]
-            acc = t + 0.0 if first else acc + t
+        if w[k] != 0.0:
+            acc = _add_term(acc, r[k], w[k], first)
             first = False
     return acc
 
 
 @kernel
 def _total_kernel(stack, w, out):
-    """out (B, n) = the weighted sum of the components ``stack`` (m, B, n) with weights w (m,)."""
-    B, N = out.shape
+    """out (B, n) = the weighted sum of the components ``stack`` (m, B, n) with weights w (m,):
+    ``_total`` for every robot, term by term."""
+    m, B, N = stack.shape
     for b in prange(B):
-        for i in range(N):
-            out[b, i] = _total(stack[:, b, i], w)
+        first = True
+        for k in range(m):
+            wk = w[k]
+            if wk != 0.0:
+                for i in range(N):
+                    out[b, i] = _add_term(out[b, i], stack[k, b, i], wk, first)
+                first = False
+        if first:
+            for i in range(N):
+                out[b, i] = 0.0
 
 
 class Components(dict):
