@@ -154,47 +154,56 @@ def _walk(x: float, y: float, phi: float, step: float) -> tuple[float, float]:
     return x + step * np.cos(phi), y + step * np.sin(phi)
 
 
+@inline
+def _target_row(b, kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
+                use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase) -> None:
+    """Environment b's target over the k physics instants ``times``: traj[:, b] (k, 2), and its
+    state after them into new_pos[b], new_vel[b], new_phase[b]. ``kind`` codes TARGET_KINDS
+    (moving kinds only); ``noise_scale`` = σ_φ·√h, ``turn`` = turn_rate·h (the evasive target's
+    largest turn); ``robots`` (k, B, n, 2) and ``present`` (k, B, n) are read by ``evasive`` only."""
+    k = traj.shape[0]
+    if kind == 1:  # constant: p(t) = p(0) + v·t (centre holds p(0))
+        for j in range(k):
+            traj[j, b, 0] = centre[b, 0] + vel[b, 0] * times[j]
+            traj[j, b, 1] = centre[b, 1] + vel[b, 1] * times[j]
+        new_vel[b, 0], new_vel[b, 1] = vel[b, 0], vel[b, 1]
+        new_phase[b] = phase[b]
+    elif kind == 3:  # circle: β(t) = β(0) + (±s/ρ)·t about the centre
+        rate = (-s if clockwise else s) / radius
+        beta = 0.0
+        for j in range(k):
+            beta = phase[b] + rate * times[j]
+            traj[j, b, 0] = centre[b, 0] + radius * np.cos(beta)
+            traj[j, b, 1] = centre[b, 1] + radius * np.sin(beta)
+        tangent = beta + (-0.5 * PI if clockwise else 0.5 * PI)
+        new_vel[b, 0], new_vel[b, 1] = s * np.cos(tangent), s * np.sin(tangent)
+        new_phase[b] = phase[b]
+    else:  # random_walk (2) and evasive (4): sequential in the physics steps
+        x, y, phi = pos[b, 0], pos[b, 1], phase[b]
+        for j in range(k):
+            if kind == 2:
+                x, y = _walk(x, y, phi, s * h)
+                if use_increments:
+                    phi = phi + noise_scale * increments[b, j]
+            else:  # evasive: turn (rate-bounded) towards the escape direction, then move
+                want, has = _escape(x, y, robots[j, b], present[j, b], d0_radius)
+                if has:
+                    phi = phi + _clip(wrap(want - phi), -turn, turn)
+                x, y = _walk(x, y, phi, s * h)
+            traj[j, b, 0], traj[j, b, 1] = x, y
+        phi = wrap(phi)
+        new_vel[b, 0], new_vel[b, 1] = s * np.cos(phi), s * np.sin(phi)
+        new_phase[b] = phi
+    new_pos[b, 0], new_pos[b, 1] = traj[k - 1, b, 0], traj[k - 1, b, 1]
+
+
 @kernel
 def _target_kernel(kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
                    use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase):
-    """traj (k, B, 2): the target at the k physics instants ``times``; new_pos, new_vel (B, 2)
-    and new_phase (B,) its state after them. ``kind`` codes TARGET_KINDS (moving kinds only);
-    ``noise_scale`` = σ_φ·√h, ``turn`` = turn_rate·h (the evasive target's largest turn)."""
-    k, B = traj.shape[0], traj.shape[1]
-    for b in prange(B):
-        if kind == 1:  # constant: p(t) = p(0) + v·t (centre holds p(0))
-            for j in range(k):
-                traj[j, b, 0] = centre[b, 0] + vel[b, 0] * times[j]
-                traj[j, b, 1] = centre[b, 1] + vel[b, 1] * times[j]
-            new_vel[b, 0], new_vel[b, 1] = vel[b, 0], vel[b, 1]
-            new_phase[b] = phase[b]
-        elif kind == 3:  # circle: β(t) = β(0) + (±s/ρ)·t about the centre
-            rate = (-s if clockwise else s) / radius
-            beta = 0.0
-            for j in range(k):
-                beta = phase[b] + rate * times[j]
-                traj[j, b, 0] = centre[b, 0] + radius * np.cos(beta)
-                traj[j, b, 1] = centre[b, 1] + radius * np.sin(beta)
-            tangent = beta + (-0.5 * PI if clockwise else 0.5 * PI)
-            new_vel[b, 0], new_vel[b, 1] = s * np.cos(tangent), s * np.sin(tangent)
-            new_phase[b] = phase[b]
-        else:  # random_walk (2) and evasive (4): sequential in the physics steps
-            x, y, phi = pos[b, 0], pos[b, 1], phase[b]
-            for j in range(k):
-                if kind == 2:
-                    x, y = _walk(x, y, phi, s * h)
-                    if use_increments:
-                        phi = phi + noise_scale * increments[b, j]
-                else:  # evasive: turn (rate-bounded) towards the escape direction, then move
-                    want, has = _escape(x, y, robots[j, b], present[j, b], d0_radius)
-                    if has:
-                        phi = phi + _clip(wrap(want - phi), -turn, turn)
-                    x, y = _walk(x, y, phi, s * h)
-                traj[j, b, 0], traj[j, b, 1] = x, y
-            phi = wrap(phi)
-            new_vel[b, 0], new_vel[b, 1] = s * np.cos(phi), s * np.sin(phi)
-            new_phase[b] = phi
-        new_pos[b, 0], new_pos[b, 1] = traj[k - 1, b, 0], traj[k - 1, b, 1]
+    """``_target_row`` for every environment: traj (k, B, 2), new_pos, new_vel (B, 2), new_phase (B,)."""
+    for b in prange(traj.shape[1]):
+        _target_row(b, kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
+                    use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase)
 
 
 def advance_target(motion: TargetMotion, tgt: TargetState, h: float, k: int, dt: float,
