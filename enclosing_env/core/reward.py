@@ -170,30 +170,60 @@ def _total(r, w: np.ndarray) -> float:
 
 @kernel
 def _total_kernel(stack, w, out):
-    """out (B, n) = the weighted sum of the components ``stack`` (m, B, n) with weights w (m,):
-    ``_total`` for every robot, term by term."""
-    m, B, N = stack.shape
-    for b in prange(B):
-        first = True
-        for k in range(m):
-            wk = w[k]
-            if wk != 0.0:
-                for i in range(N):
-                    out[b, i] = _add_term(out[b, i], stack[k, b, i], wk, first)
-                first = False
-        if first:
-            for i in range(N):
-                out[b, i] = 0.0
+    """out (M,) = the weighted sum of the components ``stack`` (m, M) with weights w (m,):
+    ``_total`` for every robot, term by term (so the inner loop runs along memory)."""
+    m, M = stack.shape
+    first = True
+    for k in range(m):
+        wk = w[k]
+        if wk != 0.0:
+            for j in prange(M):
+                out[j] = _add_term(out[j], stack[k, j], wk, first)
+            first = False
+    if first:
+        for j in prange(M):
+            out[j] = 0.0
 
 
 class Components(dict):
     """The components by name (``reward_components``'s result), each a row of one (12, B, n)
-    array, ``stack``, which ``total_reward`` sums in one pass while the rows are unchanged."""
+    array, ``stack``, which ``total_reward`` sums in one pass; editing the dict drops it."""
 
     def __init__(self, stack: np.ndarray) -> None:
-        rows = tuple(stack)
-        super().__init__(zip(REWARD_COMPONENTS, rows))
-        self.stack, self.rows = stack, rows
+        super().__init__(zip(REWARD_COMPONENTS, stack))
+        self.stack: np.ndarray | None = stack
+
+    def __setitem__(self, key, value):
+        self.stack = None
+        super().__setitem__(key, value)
+
+    def __delitem__(self, key):
+        self.stack = None
+        super().__delitem__(key)
+
+    def __ior__(self, other):
+        self.stack = None
+        return super().__ior__(other)
+
+    def update(self, *args, **kwargs):
+        self.stack = None
+        super().update(*args, **kwargs)
+
+    def pop(self, *args):
+        self.stack = None
+        return super().pop(*args)
+
+    def popitem(self):
+        self.stack = None
+        return super().popitem()
+
+    def setdefault(self, *args):
+        self.stack = None
+        return super().setdefault(*args)
+
+    def clear(self):
+        self.stack = None
+        super().clear()
 
     def __reduce__(self):  # pickles as a plain dict
         return dict, (dict(self),)
@@ -209,20 +239,16 @@ def _weight_vector(weights: RewardWeights) -> np.ndarray:
 def total_reward(components: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
     """Weighted sum of the components (zero weights skipped)."""
     w = _weight_vector(weights)
-    rows = getattr(components, "rows", None)
-    if rows is not None and all(components[k] is r for k, r in zip(REWARD_COMPONENTS, rows)):
-        stack = components.stack
-    else:  # any dict of (broadcastable) arrays: stack the weighted ones
+    stack = getattr(components, "stack", None)
+    if stack is None:  # any dict of (broadcastable) arrays: stack the weighted ones
         keys = [k for k, wk in zip(REWARD_COMPONENTS, w) if wk]
         if not keys:
             return np.zeros_like(components["orbit"])
         terms = np.broadcast_arrays(*(np.asarray(components[k], np.float64) for k in keys))
         shape = terms[0].shape
-        stack = np.stack(terms).reshape((len(keys),) + (shape if len(shape) == 2 else (1, -1)))
-        w = np.array([wk for wk in w if wk])
-        out = np.empty(stack.shape[1:])
-        _total_kernel(stack, w, out)
-        return out.reshape(shape)
+        out = np.empty(shape)
+        _total_kernel(np.stack(terms).reshape(len(keys), -1), np.array([wk for wk in w if wk]), out.reshape(-1))
+        return out
     out = np.empty(stack.shape[1:])
-    _total_kernel(stack, w, out)
+    _total_kernel(stack.reshape(len(w), -1), w, out.reshape(-1))
     return out
