@@ -28,9 +28,17 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+import numba
 import numpy as np
 
-from .jit import TWO_PI, angle_mod_2pi_s, inline, kernel, prange, wrap
+from .jit import _OPTIONS, PI, TWO_PI, kernel, mod_2pi, prange
+
+
+def row(fn: Any) -> Any:
+    """``jit.inline``, inlined into its callers at numba's level (``inline="always"``): the array
+    views a kernel passes to a row function then cost nothing (numba prunes their reference
+    counts), where a compiled call pays ~25 ns per view and environment."""
+    return numba.njit(inline="always", **_OPTIONS)(fn)
 
 
 def angle_mod_2pi(a: np.ndarray) -> np.ndarray:
@@ -66,6 +74,44 @@ def _target_array(target: Any) -> np.ndarray:
                                                                  np.asarray(target[1], np.float64).ravel()), -1))
 
 
+# ------------------------------------------------------------------ angles, without fmod
+# glibc's fmod costs ~15 ns, more than everything else in a wrap. For the arguments the measurements
+# meet (an atan2 minus a wrapped heading, a difference of two rays) it is not needed: for x in
+# [−2π, 4π), np.mod(x, 2π) is x + k·2π with k ∈ {−1, 0, 1} (fmod is exact there and equals x, or
+# x − 2π for x ≥ 2π by Sterbenz's lemma; numpy then adds 2π to a negative remainder, the same
+# rounded addition), and +0.0 for a zero result. Elsewhere these fall back to jit's fmod forms.
+@row
+def mod_2pi_near(x: float) -> float:
+    """``jit.mod_2pi(x)`` (``np.mod(x, 2π)``) bit for bit, without fmod for x in [−2π, 4π)."""
+    if x < 0.0:
+        if x >= -TWO_PI:
+            return x + TWO_PI
+    elif x < TWO_PI:
+        return x + 0.0  # −0.0 → +0.0, as numpy's
+    elif x < 2.0 * TWO_PI:
+        return x - TWO_PI
+    return mod_2pi(x)  # far out, or NaN
+
+
+@row
+def wrap_near(a: float) -> float:
+    """``jit.wrap(a)`` (an angle wrapped to [−π, π)) bit for bit, fast for a in [−3π, 3π)."""
+    w = mod_2pi_near(a + PI) - PI
+    if w >= PI:
+        w -= TWO_PI
+    return w
+
+
+@row
+def angle_mod_2pi_near(a: float) -> float:
+    """``jit.angle_mod_2pi_s(a)`` (a mod 2π in [0, 2π), exactly 2π ↦ 0) bit for bit, fast for
+    a in [−2π, 4π)."""
+    r = mod_2pi_near(a)
+    if r >= TWO_PI:
+        r = 0.0
+    return r
+
+
 # The empty mask passed where no mask applies (``masked`` False: every robot counts).
 _NO_MASK = np.ones((1, 0), dtype=np.bool_)
 _NO_MASK.flags.writeable = False
@@ -78,7 +124,7 @@ def _mask(mask: np.ndarray | None) -> tuple[np.ndarray, bool]:
 
 
 # ------------------------------------------------------------------ target geometry
-@inline
+@row
 def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[float, float, float]:
     """φ_i = atan2(y − z0_y, x − z0_x), d_i0 and α_i0 = wrap(atan2(z0 − p_i) − θ_i) of one robot;
     α = 0 at d_i0 = 0 (the bearing is undefined there)."""
@@ -86,13 +132,13 @@ def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[f
     dy = y - ty
     d = math.hypot(dx, dy)
     phi = math.atan2(dy, dx)
-    alpha = wrap(math.atan2(-dy, -dx) - theta)
+    alpha = wrap_near(math.atan2(-dy, -dx) - theta)
     if not d > 0.0:
         alpha = 0.0
     return phi, d, alpha
 
 
-@inline
+@row
 def _geometry_row(q: np.ndarray, tx: float, ty: float, phi: np.ndarray, d: np.ndarray,
                   alpha: np.ndarray) -> None:
     """``_geometry`` for the robots q (n, 3) of one environment, into the rows φ, d, α."""
@@ -124,13 +170,13 @@ def target_geometry(state: np.ndarray, target: Any) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------ orbit errors, range flags
-@inline
+@row
 def _orbit_error(d: float, alpha: float, R: float) -> tuple[float, float]:
     """y_e = d_i0 − R and θ_e = wrap(−α_i0 − π/2) of one robot."""
-    return d - R, wrap(-alpha - 0.5 * np.pi)
+    return d - R, wrap_near(-alpha - 0.5 * np.pi)
 
 
-@inline
+@row
 def _range_flag(d: float, R: float, r0: float) -> tuple[bool, bool]:
     """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R) of one robot."""
     in_d0 = d <= 2.0 * R
@@ -188,7 +234,7 @@ class Separation:
 _INSERTION_MAX = 32
 
 
-@inline
+@row
 def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -> None:
     """Sort the indices order[:m] by key[index], stably (equal keys keep their order), in place;
     ``work``: scratch of at least m indices."""
@@ -236,7 +282,7 @@ def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -
             order[a] = work[a]
 
 
-@inline
+@row
 def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, psi_plus: np.ndarray,
                     has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ang: np.ndarray, order: np.ndarray,
                     work: np.ndarray) -> None:
@@ -259,7 +305,7 @@ def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, 
         nxt[i] = -1
         prv[i] = -1
         if member[i]:
-            ang[i] = angle_mod_2pi_s(phi[i])  # −π and π are the same ray
+            ang[i] = angle_mod_2pi_near(phi[i])  # −π and π are the same ray
             order[m] = i
             m += 1
     if m < 2:
@@ -283,10 +329,10 @@ def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, 
                     prv[i] = partner
             else:
                 nxt[i] = after
-                psi_minus[i] = angle_mod_2pi_s(ang[after] - ang[i])
+                psi_minus[i] = angle_mod_2pi_near(ang[after] - ang[i])
             if several_rays:
                 prv[i] = before
-                psi_plus[i] = angle_mod_2pi_s(ang[i] - ang[before])
+                psi_plus[i] = angle_mod_2pi_near(ang[i] - ang[before])
         start = end + 1
 
 
@@ -334,19 +380,19 @@ class Relay:
     bearing: np.ndarray
 
 
-@inline
+@row
 def _bearing(q: np.ndarray, i: int, j: int) -> float:
     """α_ij: bearing of robot j in robot i's frame (Fig. 1), in [−π, π)."""
-    return wrap(math.atan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0]) - q[i, 2])
+    return wrap_near(math.atan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0]) - q[i, 2])
 
 
-@inline
+@row
 def _distance(q: np.ndarray, i: int, j: int) -> float:
     """d_ij = |p_j − p_i| (the same bits either way round: IEEE subtraction is sign-symmetric)."""
     return math.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
 
 
-@inline
+@row
 def _relay_row(q: np.ndarray, sensed: np.ndarray, member: np.ndarray, masked: bool, sensing_radius: float,
                flag: np.ndarray, idx: np.ndarray, dist: np.ndarray, bearing: np.ndarray, hops: np.ndarray,
                queue: np.ndarray) -> None:
@@ -443,7 +489,7 @@ class Nearest:
     bearing: np.ndarray
 
 
-@inline
+@row
 def _nearest_row(q: np.ndarray, present: np.ndarray, masked: bool, sensing_radius: float, flag: np.ndarray,
                  dist: np.ndarray, bearing: np.ndarray, nearest: np.ndarray) -> None:
     """Each robot's nearest other robot j with d_ij ≤ sensing radius (present ones only, if
@@ -512,7 +558,7 @@ class Neighbours:
     behind_bearing: np.ndarray
 
 
-@inline
+@row
 def _neighbours_row(q: np.ndarray, has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ahead_dist: np.ndarray,
                     ahead_bearing: np.ndarray, behind_dist: np.ndarray, behind_bearing: np.ndarray) -> None:
     """d and α of P_i (ahead) and N_i (behind) for each robot of one environment (0 without)."""
@@ -581,7 +627,7 @@ _B_D0, _B_RNG, _B_SENSED, _B_HAS, _B_RELAY, _B_NEAR, _B_MEMBER = range(7)
 _I_NXT, _I_PRV, _I_RELAY, _I_ORDER, _I_WORK, _I_HOPS, _I_QUEUE, _I_NEAR = range(8)
 
 
-@inline
+@row
 def _sense_row(q: np.ndarray, tx: float, ty: float, R: float, r0: float, sensing_radius: float,
                member: np.ndarray, masked: bool, present: np.ndarray, pmasked: bool, nearest: bool,
                neighbours: bool, F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> None:
