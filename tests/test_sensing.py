@@ -306,7 +306,8 @@ def test_neighbour_offsets_measure_the_named_neighbours(rng):
 @pytest.mark.parametrize("n", [1, 2, 5, BIG])
 def test_sense_matches_the_definitions(rng, n):
     """Every field of ``sense`` against the definitions, fixed and moving target, masks, finite sensing."""
-    from _truth import separation, target_geometry as truth_geometry
+    from _truth import separation
+    from _truth import target_geometry as truth_geometry
 
     B = 3
     st = _random_state(rng, B, n, spread=4.0)

@@ -154,7 +154,7 @@ def _pair_min_update(dx: float, dy: float, best: float, best2: float) -> tuple[f
     the squares under- or overflow (then hypot settles it). NaN propagates as in ``np.minimum``."""
     d2 = dx * dx + dy * dy
     if d2 <= best2 * (1.0 + 1e-12) or not (d2 > 1e-280 and d2 < 1e280):
-        h = math.hypot(dx, dy)
+        h = np.hypot(dx, dy)
         if h < best or h != h:
             if best == best:  # a NaN stays
                 best = h
@@ -238,7 +238,7 @@ def _close_pairs_row(pos: np.ndarray, distance: float, present: np.ndarray, mask
     k = 0
     for i in range(n):
         for j in range(i + 1, n):
-            out[k] = (math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]) < distance
+            out[k] = (np.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]) < distance
                       and (not masked or (present[i] and present[j])))
             k += 1
 

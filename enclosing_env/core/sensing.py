@@ -130,7 +130,7 @@ def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[f
     α = 0 at d_i0 = 0 (the bearing is undefined there)."""
     dx = x - tx
     dy = y - ty
-    d = math.hypot(dx, dy)
+    d = np.hypot(dx, dy)
     phi = math.atan2(dy, dx)
     alpha = wrap_near(math.atan2(-dy, -dx) - theta)
     if not d > 0.0:
@@ -389,7 +389,7 @@ def _bearing(q: np.ndarray, i: int, j: int) -> float:
 @row
 def _distance(q: np.ndarray, i: int, j: int) -> float:
     """d_ij = |p_j − p_i| (the same bits either way round: IEEE subtraction is sign-symmetric)."""
-    return math.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
+    return np.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
 
 
 @row
