@@ -27,9 +27,9 @@ class TeamMetrics:
     min_distance: np.ndarray       # minimum pairwise distance (inf when n = 1)
 
 
-# The empty mask passed where no mask applies (``masked`` False: every robot counts).
+# The empty mask passed where no mask applies (``masked`` False: every robot counts). Writable,
+# like the masks callers pass, so both calls share one compiled specialisation; nothing writes it.
 _NO_MASK = np.ones((1, 0), dtype=np.bool_)
-_NO_MASK.flags.writeable = False
 
 
 @row

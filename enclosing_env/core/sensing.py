@@ -58,9 +58,7 @@ def target_xy(target: Any) -> tuple[Any, Any]:
 
 @lru_cache(maxsize=64)
 def _fixed_target(x: float, y: float) -> np.ndarray:
-    t = np.array([[x, y]], dtype=np.float64)
-    t.flags.writeable = False
-    return t
+    return np.array([[x, y]], dtype=np.float64)  # writable (one specialisation with (B, 2)); never written
 
 
 def _target_array(target: Any) -> np.ndarray:
@@ -112,9 +110,9 @@ def angle_mod_2pi_near(a: float) -> float:
     return r
 
 
-# The empty mask passed where no mask applies (``masked`` False: every robot counts).
+# The empty mask passed where no mask applies (``masked`` False: every robot counts). Writable,
+# like the masks callers pass, so both calls share one compiled specialisation; nothing writes it.
 _NO_MASK = np.ones((1, 0), dtype=np.bool_)
-_NO_MASK.flags.writeable = False
 
 
 def _mask(mask: np.ndarray | None) -> tuple[np.ndarray, bool]:
