@@ -23,7 +23,7 @@ _EPS = float(np.finfo(np.float64).eps)  # np.sinc's stand-in for 0
 @inline
 def _at(i: int, size: int) -> int:
     """Index i along an axis of ``size`` under broadcasting (a size-1 axis repeats)."""
-    return i if size != 1 else 0
+    return np.int64(i) if size != 1 else np.int64(0)  # int64 both ways (see core.jit.row)
 
 
 @inline

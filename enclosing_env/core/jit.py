@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from numba import prange
 
-__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads", "check_threads",
+__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads", "check_threads", "pick",
            "using_threads", "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
 
 PI = math.pi
@@ -38,8 +38,10 @@ _OPTIONS: dict[str, Any] = dict(cache=True, nogil=True, error_model="numpy")
 
 
 def inline(fn: Callable) -> Callable:
-    """A scalar or per-environment helper, compiled and inlined into the kernels that call it."""
-    return numba.njit(**_OPTIONS)(fn)
+    """A scalar or per-environment ("row") helper, inlined into its callers at numba's level
+    (``inline="always"``): the array views a kernel passes to a row function then cost nothing,
+    where a compiled call pays ~25 ns per view and environment."""
+    return numba.njit(inline="always", **_OPTIONS)(fn)
 
 
 class Kernel:
@@ -115,6 +117,15 @@ class using_threads:  # noqa: N801 - a context manager named like the function i
     def __exit__(self, *exc: object) -> None:
         if self.count is not None:
             set_threads(self.prev)
+
+
+# ------------------------------------------------------------------ indices
+@inline
+def pick(b: int, own: bool) -> int:
+    """b where ``own`` (each environment has its own row), else 0 (one row shared by all).
+    int64 on both sides: numba types a ``prange`` index as unsigned, and unifying it with a
+    plain 0 would make the index a float in the threaded kernels."""
+    return np.int64(b) if own else np.int64(0)
 
 
 # ------------------------------------------------------------------ angles

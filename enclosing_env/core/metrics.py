@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .jit import PI, TWO_PI, kernel, prange
-from .sensing import Measurements, row, wrap_near
+from .jit import PI, TWO_PI, inline, kernel, pick, prange, wrap
+from .sensing import Measurements
 
 
 @dataclass(frozen=True)
@@ -32,14 +32,14 @@ class TeamMetrics:
 _NO_MASK = np.ones((1, 0), dtype=np.bool_)
 
 
-@row
+@inline
 def _max(a: float, b: float) -> float:
     """``np.maximum`` of two floats (NaN propagates)."""
     return a if (a >= b or a != a) else b
 
 
 # ------------------------------------------------------------------ spacing, orbit errors, holds
-@row
+@inline
 def _spacing_error_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, alive: np.ndarray,
                        masked: bool, spacing: float) -> float:
     """e_ψ = max over the robots in range (and alive, if ``masked``) of |ψ⁻_i − spacing|, where a
@@ -54,13 +54,13 @@ def _spacing_error_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndar
     return worst if anyone else TWO_PI
 
 
-@row
+@inline
 def _formation_holds(e_psi: float, e_y: float, e_theta: float, all_in_range: bool, tol: float) -> bool:
     """All robots in range and all three errors below ``tol`` (docs/metrics.md)."""
     return all_in_range and e_psi < tol and e_y < tol and e_theta < tol
 
 
-@row
+@inline
 def _team_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, y_e: np.ndarray, theta_e: np.ndarray,
               alive: np.ndarray, masked: bool, n_agents: int, tol: float,
               tol_fine: float) -> tuple[float, float, float, bool, bool, bool]:
@@ -119,7 +119,7 @@ def _team_kernel(psi_minus, has, in_range, y_e, theta_e, alive, masked, n_agents
     Bo = np.empty((3, B), dtype=np.bool_)
     for b in prange(B):
         F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(
-            psi_minus[b], has[b], in_range[b], y_e[b], theta_e[b], alive[b if masked else 0], masked, n_agents,
+            psi_minus[b], has[b], in_range[b], y_e[b], theta_e[b], alive[pick(b, masked)], masked, n_agents,
             tol, tol_fine)
     return F, Bo
 
@@ -145,7 +145,7 @@ def formation_holds(e_psi: np.ndarray, e_y: np.ndarray, e_theta: np.ndarray,
 _ALL_PAIRS_MAX_N = 32
 
 
-@row
+@inline
 def _pair_min_update(dx: float, dy: float, best: float, best2: float) -> tuple[float, float]:
     """Fold the pair (dx, dy) into (best = the smallest hypot so far, best2 = the smallest
     dx² + dy² so far). hypot (slow) is evaluated only for pairs whose squared distance is within
@@ -163,7 +163,7 @@ def _pair_min_update(dx: float, dy: float, best: float, best2: float) -> tuple[f
     return best, best2
 
 
-@row
+@inline
 def _min_distance_row(pos: np.ndarray, present: np.ndarray, masked: bool) -> float:
     """min over pairs of (present, if ``masked``) robots of d_ij = hypot(x_j − x_i, y_j − y_i);
     inf with fewer than two. Exact. Small teams: every pair. Larger ones: a sweep over the robots
@@ -211,7 +211,7 @@ def _min_distance_kernel(pos, present, masked):  # pragma: no cover - compiled
     B = pos.shape[0]
     out = np.empty(B)
     for b in prange(B):
-        out[b] = _min_distance_row(pos[b], present[b if masked else 0], masked)
+        out[b] = _min_distance_row(pos[b], present[pick(b, masked)], masked)
     return out
 
 
@@ -229,7 +229,7 @@ def min_pairwise_distance(pos: np.ndarray, present: np.ndarray | None = None) ->
     return _min_distance_kernel(pos, present, True)
 
 
-@row
+@inline
 def _close_pairs_row(pos: np.ndarray, distance: float, present: np.ndarray, masked: bool,
                      out: np.ndarray) -> None:
     """d_ij < distance for each pair i < j (both present, if ``masked``), in ``np.triu_indices``
@@ -248,7 +248,7 @@ def _close_pairs_kernel(pos, distance, present, masked):  # pragma: no cover - c
     B, n = pos.shape[0], pos.shape[1]
     out = np.empty((B, n * (n - 1) // 2), dtype=np.bool_)
     for b in prange(B):
-        _close_pairs_row(pos[b], distance, present[b if masked else 0], masked, out[b])
+        _close_pairs_row(pos[b], distance, present[pick(b, masked)], masked, out[b])
     return out
 
 
@@ -287,7 +287,7 @@ def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
 
 
 # ------------------------------------------------------------------ θ_e in the target's frame
-@row
+@inline
 def _target_frame_heading_error_row(phi: np.ndarray, theta_e: np.ndarray, heading: np.ndarray, speed: np.ndarray,
                                     vx: float, vy: float, out: np.ndarray) -> None:
     """θ_e in the target's frame, one environment: wrap(atan2(w) − (φ_i − π/2)) with the
@@ -299,7 +299,7 @@ def _target_frame_heading_error_row(phi: np.ndarray, theta_e: np.ndarray, headin
         if still or (wx == 0.0 and wy == 0.0):
             out[i] = theta_e[i]
         else:
-            out[i] = wrap_near(math.atan2(wy, wx) - (phi[i] - 0.5 * PI))
+            out[i] = wrap(math.atan2(wy, wx) - (phi[i] - 0.5 * PI))
 
 
 @kernel

@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from .dynamics import _clip, _fmax, _fmin
-from .jit import PI, inline, kernel, prange, wrap
-from .sensing import Measurements
+from .jit import PI, inline, kernel, prange
+from .sensing import Measurements, _orbit_error
 
 RAW_FIELDS: tuple[str, ...] = (
     "in_range", "target_sensed", "d_target", "alpha_target", "has_neighbour",
@@ -145,8 +145,7 @@ def _rl_features(sensed: bool, d: float, alpha: float, has: bool, psi_minus: flo
     """The RL_FIELDS of one robot (a 14-tuple), from its raw observation's values (float32 in
     the observation, hence computed here from those): y_e, θ_e from (d, α) as
     ``sensing.orbit_errors``; unavailable values are 0."""
-    y_e = d - R if sensed else 0.0
-    th_e = wrap(-alpha - 0.5 * PI) if sensed else 0.0
+    y_e, th_e = _orbit_error(d, alpha, R) if sensed else (0.0, 0.0)
     dpsi = psi_minus - psi_plus if has else 0.0
     return (
         _clip(y_e / R, -1.0, 1.0), _clip(y_e / FINE_SCALE, -1.0, 1.0),

@@ -28,17 +28,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
-import numba
 import numpy as np
 
-from .jit import _OPTIONS, PI, TWO_PI, kernel, mod_2pi, prange
-
-
-def row(fn: Any) -> Any:
-    """``jit.inline``, inlined into its callers at numba's level (``inline="always"``): the array
-    views a kernel passes to a row function then cost nothing (numba prunes their reference
-    counts), where a compiled call pays ~25 ns per view and environment."""
-    return numba.njit(inline="always", **_OPTIONS)(fn)
+from .jit import TWO_PI, angle_mod_2pi_s, inline, kernel, pick, prange, wrap
 
 
 def angle_mod_2pi(a: np.ndarray) -> np.ndarray:
@@ -78,38 +70,6 @@ def _target_array(target: Any) -> np.ndarray:
 # [−2π, 4π), np.mod(x, 2π) is x + k·2π with k ∈ {−1, 0, 1} (fmod is exact there and equals x, or
 # x − 2π for x ≥ 2π by Sterbenz's lemma; numpy then adds 2π to a negative remainder, the same
 # rounded addition), and +0.0 for a zero result. Elsewhere these fall back to jit's fmod forms.
-@row
-def mod_2pi_near(x: float) -> float:
-    """``jit.mod_2pi(x)`` (``np.mod(x, 2π)``) bit for bit, without fmod for x in [−2π, 4π)."""
-    if x < 0.0:
-        if x >= -TWO_PI:
-            return x + TWO_PI
-    elif x < TWO_PI:
-        return x + 0.0  # −0.0 → +0.0, as numpy's
-    elif x < 2.0 * TWO_PI:
-        return x - TWO_PI
-    return mod_2pi(x)  # far out, or NaN
-
-
-@row
-def wrap_near(a: float) -> float:
-    """``jit.wrap(a)`` (an angle wrapped to [−π, π)) bit for bit, fast for a in [−3π, 3π)."""
-    w = mod_2pi_near(a + PI) - PI
-    if w >= PI:
-        w -= TWO_PI
-    return w
-
-
-@row
-def angle_mod_2pi_near(a: float) -> float:
-    """``jit.angle_mod_2pi_s(a)`` (a mod 2π in [0, 2π), exactly 2π ↦ 0) bit for bit, fast for
-    a in [−2π, 4π)."""
-    r = mod_2pi_near(a)
-    if r >= TWO_PI:
-        r = 0.0
-    return r
-
-
 # The empty mask passed where no mask applies (``masked`` False: every robot counts). Writable,
 # like the masks callers pass, so both calls share one compiled specialisation; nothing writes it.
 _NO_MASK = np.ones((1, 0), dtype=np.bool_)
@@ -122,7 +82,7 @@ def _mask(mask: np.ndarray | None) -> tuple[np.ndarray, bool]:
 
 
 # ------------------------------------------------------------------ target geometry
-@row
+@inline
 def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[float, float, float]:
     """φ_i = atan2(y − z0_y, x − z0_x), d_i0 and α_i0 = wrap(atan2(z0 − p_i) − θ_i) of one robot;
     α = 0 at d_i0 = 0 (the bearing is undefined there)."""
@@ -130,13 +90,13 @@ def _geometry(x: float, y: float, theta: float, tx: float, ty: float) -> tuple[f
     dy = y - ty
     d = np.hypot(dx, dy)
     phi = math.atan2(dy, dx)
-    alpha = wrap_near(math.atan2(-dy, -dx) - theta)
+    alpha = wrap(math.atan2(-dy, -dx) - theta)
     if not d > 0.0:
         alpha = 0.0
     return phi, d, alpha
 
 
-@row
+@inline
 def _geometry_row(q: np.ndarray, tx: float, ty: float, phi: np.ndarray, d: np.ndarray,
                   alpha: np.ndarray) -> None:
     """``_geometry`` for the robots q (n, 3) of one environment, into the rows φ, d, α."""
@@ -152,7 +112,7 @@ def _target_geometry_kernel(state, tgt):  # pragma: no cover - compiled
     alpha = np.empty((B, n))
     moving = tgt.shape[0] == B and B > 1
     for b in prange(B):
-        t = b if moving else 0
+        t = pick(b, moving)
         _geometry_row(state[b], tgt[t, 0], tgt[t, 1], phi[b], d[b], alpha[b])
     return phi, d, alpha
 
@@ -168,13 +128,13 @@ def target_geometry(state: np.ndarray, target: Any) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------ orbit errors, range flags
-@row
+@inline
 def _orbit_error(d: float, alpha: float, R: float) -> tuple[float, float]:
     """y_e = d_i0 − R and θ_e = wrap(−α_i0 − π/2) of one robot."""
-    return d - R, wrap_near(-alpha - 0.5 * np.pi)
+    return d - R, wrap(-alpha - 0.5 * np.pi)
 
 
-@row
+@inline
 def _range_flag(d: float, R: float, r0: float) -> tuple[bool, bool]:
     """(in D0: d ≤ 2R, in range: r0 ≤ d ≤ 2R) of one robot."""
     in_d0 = d <= 2.0 * R
@@ -232,7 +192,7 @@ class Separation:
 _INSERTION_MAX = 32
 
 
-@row
+@inline
 def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -> None:
     """Sort the indices order[:m] by key[index], stably (equal keys keep their order), in place;
     ``work``: scratch of at least m indices."""
@@ -280,7 +240,7 @@ def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -
             order[a] = work[a]
 
 
-@row
+@inline
 def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, psi_plus: np.ndarray,
                     has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ang: np.ndarray, order: np.ndarray,
                     work: np.ndarray) -> None:
@@ -303,7 +263,7 @@ def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, 
         nxt[i] = -1
         prv[i] = -1
         if member[i]:
-            ang[i] = angle_mod_2pi_near(phi[i])  # −π and π are the same ray
+            ang[i] = angle_mod_2pi_s(phi[i])  # −π and π are the same ray
             order[m] = i
             m += 1
     if m < 2:
@@ -327,10 +287,10 @@ def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, 
                     prv[i] = partner
             else:
                 nxt[i] = after
-                psi_minus[i] = angle_mod_2pi_near(ang[after] - ang[i])
+                psi_minus[i] = angle_mod_2pi_s(ang[after] - ang[i])
             if several_rays:
                 prv[i] = before
-                psi_plus[i] = angle_mod_2pi_near(ang[i] - ang[before])
+                psi_plus[i] = angle_mod_2pi_s(ang[i] - ang[before])
         start = end + 1
 
 
@@ -378,19 +338,19 @@ class Relay:
     bearing: np.ndarray
 
 
-@row
+@inline
 def _bearing(q: np.ndarray, i: int, j: int) -> float:
     """α_ij: bearing of robot j in robot i's frame (Fig. 1), in [−π, π)."""
-    return wrap_near(math.atan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0]) - q[i, 2])
+    return wrap(math.atan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0]) - q[i, 2])
 
 
-@row
+@inline
 def _distance(q: np.ndarray, i: int, j: int) -> float:
     """d_ij = |p_j − p_i| (the same bits either way round: IEEE subtraction is sign-symmetric)."""
     return np.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
 
 
-@row
+@inline
 def _relay_row(q: np.ndarray, sensed: np.ndarray, member: np.ndarray, masked: bool, sensing_radius: float,
                flag: np.ndarray, idx: np.ndarray, dist: np.ndarray, bearing: np.ndarray, hops: np.ndarray,
                queue: np.ndarray) -> None:
@@ -458,7 +418,7 @@ def _relay_kernel(state, sensed, member, masked, sensing_radius):  # pragma: no 
     hops = np.empty((B, n), dtype=np.int64)
     queue = np.empty((B, n), dtype=np.int64)
     for b in prange(B):
-        _relay_row(state[b], sensed[b], member[b if masked else 0], masked, sensing_radius,
+        _relay_row(state[b], sensed[b], member[pick(b, masked)], masked, sensing_radius,
                    flag[b], idx[b], dist[b], bearing[b], hops[b], queue[b])
     return flag, idx, dist, bearing
 
@@ -487,7 +447,7 @@ class Nearest:
     bearing: np.ndarray
 
 
-@row
+@inline
 def _nearest_row(q: np.ndarray, present: np.ndarray, masked: bool, sensing_radius: float, flag: np.ndarray,
                  dist: np.ndarray, bearing: np.ndarray, nearest: np.ndarray) -> None:
     """Each robot's nearest other robot j with d_ij ≤ sensing radius (present ones only, if
@@ -529,7 +489,7 @@ def _nearest_kernel(state, present, masked, sensing_radius):  # pragma: no cover
     bearing = np.empty((B, n))
     nearest = np.empty((B, n), dtype=np.int64)
     for b in prange(B):
-        _nearest_row(state[b], present[b if masked else 0], masked, sensing_radius, flag[b], dist[b],
+        _nearest_row(state[b], present[pick(b, masked)], masked, sensing_radius, flag[b], dist[b],
                      bearing[b], nearest[b])
     return flag, dist, bearing
 
@@ -556,7 +516,7 @@ class Neighbours:
     behind_bearing: np.ndarray
 
 
-@row
+@inline
 def _neighbours_row(q: np.ndarray, has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ahead_dist: np.ndarray,
                     ahead_bearing: np.ndarray, behind_dist: np.ndarray, behind_bearing: np.ndarray) -> None:
     """d and α of P_i (ahead) and N_i (behind) for each robot of one environment (0 without)."""
@@ -626,7 +586,7 @@ _I_NXT, _I_PRV, _I_RELAY, _I_ORDER, _I_WORK, _I_HOPS, _I_QUEUE, _I_NEAR = range(
 F_PLANES, B_PLANES, I_PLANES = 15, 7, 8  # how many of each
 
 
-@row
+@inline
 def _sense_row(q: np.ndarray, tx: float, ty: float, R: float, r0: float, sensing_radius: float,
                member: np.ndarray, masked: bool, present: np.ndarray, pmasked: bool, nearest: bool,
                neighbours: bool, F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> None:
@@ -660,9 +620,9 @@ def _sense_kernel(state, tgt, R, r0, sensing_radius, member, masked, present, pm
     I = np.empty((8, B, n), dtype=np.int64)
     moving = tgt.shape[0] == B and B > 1
     for b in prange(B):
-        t = b if moving else 0
-        _sense_row(state[b], tgt[t, 0], tgt[t, 1], R, r0, sensing_radius, member[b if masked else 0], masked,
-                   present[b if pmasked else 0], pmasked, nearest, neighbours, F[:, b], Bo[:, b], I[:, b])
+        t = pick(b, moving)
+        _sense_row(state[b], tgt[t, 0], tgt[t, 1], R, r0, sensing_radius, member[pick(b, masked)], masked,
+                   present[pick(b, pmasked)], pmasked, nearest, neighbours, F[:, b], Bo[:, b], I[:, b])
     return F, Bo, I
 
 

@@ -22,19 +22,24 @@ modified in place: the new ``SimState`` shares unchanged arrays with the old one
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
-
-import math
 
 import numpy as np
 
 from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
-from .jit import kernel, prange
-from .metrics import (TeamMetrics, _min_distance_row, _team_row, min_pairwise_distance, target_frame_heading_error,
-                      team_metrics)
+from .jit import kernel, pick, prange
+from .metrics import (
+    TeamMetrics,
+    _min_distance_row,
+    _team_row,
+    min_pairwise_distance,
+    target_frame_heading_error,
+    team_metrics,
+)
 from .models.actuators import delay_commands, draw_bounds, perturb
 from .models.failures import draw_failure, failure_step
 from .models.sensors import NOISE_COLUMNS, add_noise, hold
@@ -43,10 +48,38 @@ from .observation import _MODES as OBS_MODES
 from .observation import EXTRA_FIELDS, ObsLayout, _robot_obs, build_observation, layout_for
 from .reward import REWARD_COMPONENTS, Components, _robot_reward, _total, reward_components, total_reward
 from .scenarios import initial_states
-from .sensing import (_B_D0, _B_HAS, _B_NEAR, _B_RELAY, _B_RNG, _B_SENSED, _F_AB, _F_AD, _F_ALPHA, _F_BB, _F_BD,
-                      _F_D, _F_NB, _F_ND, _F_PSIM, _F_PSIP, _F_RB, _F_RD, _F_THE, _F_YE, B_PLANES, F_PLANES, I_PLANES,
-                      Measurements, _range_flag, _sense_row, measurements_from_planes, range_flags, sense,
-                      separation_angles)
+from .sensing import (
+    _B_D0,
+    _B_HAS,
+    _B_NEAR,
+    _B_RELAY,
+    _B_RNG,
+    _B_SENSED,
+    _F_AB,
+    _F_AD,
+    _F_ALPHA,
+    _F_BB,
+    _F_BD,
+    _F_D,
+    _F_NB,
+    _F_ND,
+    _F_PSIM,
+    _F_PSIP,
+    _F_RB,
+    _F_RD,
+    _F_THE,
+    _F_YE,
+    B_PLANES,
+    F_PLANES,
+    I_PLANES,
+    Measurements,
+    _range_flag,
+    _sense_row,
+    measurements_from_planes,
+    range_flags,
+    sense,
+    separation_angles,
+)
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import BLOCK, Root, per_episode, purpose_rng
 
@@ -68,6 +101,7 @@ class Plan:
     params: np.ndarray          # its float parameters (FP_…)
     options: np.ndarray         # its integer options (FO_…)
     weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
+    bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
 
 
 @lru_cache(maxsize=256)
@@ -85,10 +119,10 @@ def plan(config: EnclosingConfig) -> Plan:
                         lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
                         lay["ahead_distance"] if neighbours else -1, config.n_agents], dtype=np.int64)
     weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
-    for arr in (params, options, weights):
-        arr.flags.writeable = False
+    # (writable, as the arrays a step creates: one compiled specialisation serves both)
     return Plan(config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
-                config.target_motion.moving, config.target, _fused_eligible(config), params, options, weights)
+                config.target_motion.moving, config.target, _fused_eligible(config), params, options, weights,
+                np.array([[[config.v_max, config.omega_max]]]))
 
 
 @dataclass(frozen=True)
@@ -253,7 +287,7 @@ def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
         q0, q = robots[b], new_robots[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
-            bv = bound[b if heterogeneous else 0, i if heterogeneous else 0]
+            bv = bound[pick(b, heterogeneous), pick(i, heterogeneous)]
             v = _clip(actions[b, i, 0], -bv[0], bv[0])
             w = _clip(actions[b, i, 1], -bv[1], bv[1])
             applied[b, i, 0], applied[b, i, 1] = v, w
@@ -327,9 +361,9 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     trace_pos, trace_flags = np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_)
     trace_md, team, team_b = np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_)
     obs = np.empty((B, n, P.layout.dim), dtype=np.float32)
-    _fused_kernel(state.robots, a, P.bound.reshape(1, 1, 2) if state.bounds is None else state.bounds, state.last_d, P.params,
-                  P.options, P.weights, robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md,
-                  team, team_b, obs)
+    bound = P.bound3 if state.bounds is None else state.bounds
+    _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, robots, applied, FF, Bo, I,
+                  clipped, trace_pos, trace_flags, trace_md, team, team_b, obs)
     m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
     everyone = _everyone(k, B, n)
     trace = PhysicsTrace(trace_pos, _static_trace(P.static_target, k, B), everyone, everyone,

@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 
 from ..core.config import EnclosingConfig, safe_repr
-from ..core.dynamics import saturate, wrap_angle
-from ..core.observation import layout_for
+from ..core.dynamics import saturate
 from ..core.jit import inline, kernel, prange, wrap
-from ..core.sensing import orbit_errors
+from ..core.observation import layout_for
+from ..core.sensing import _orbit_error, orbit_errors
 from .base import check_config, real_observation
 
 #: Floor on d_i0 = R + y_e in the terms v·cos θ_e / (R + y_e): only a robot closer than this to
@@ -206,11 +206,6 @@ _BOUND_LABELS: dict[str, str] = {
 
 # ---------------------------------------------------------------------- partition (docs/model.md §3)
 @inline
-def orbit_errors_s(d: float, alpha: float, R: float) -> tuple[float, float]:
-    return d - R, wrap(-alpha - 0.5 * math.pi)
-
-
-@inline
 def _region(y: float, th: float, a: float, eps: float) -> int:
     """The cell of (y_e, θ_e), θ_e already wrapped (see ``classify``)."""
     if abs(y) <= a and abs(th) <= a and abs(y + th) <= a:
@@ -323,7 +318,7 @@ def _act_kernel(obs: np.ndarray, idx: np.ndarray, p: np.ndarray, actions: np.nda
         o = obs[i]
         # np.float64, not float(): numba's float() keeps a float32 a float32
         sensed, d_t, alpha_t = np.float64(o[idx[0]]), np.float64(o[idx[1]]), np.float64(o[idx[2]])
-        y, th = orbit_errors_s(d_t, alpha_t, R)
+        y, th = _orbit_error(d_t, alpha_t, R)
         if sensed > 0.5 and d_t <= 2.0 * R:
             cell = _region(y, wrap(th), p[P_A], p[P_EPS])
         else:

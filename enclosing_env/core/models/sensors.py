@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics import _clip, _fmax
-from ..jit import PI, TWO_PI, inline, kernel, prange, wrap
-from ..sensing import Measurements, Nearest, Neighbours, Relay, Separation
+from ..jit import TWO_PI, inline, kernel, prange, wrap
+from ..sensing import Measurements, Nearest, Neighbours, Relay, Separation, _orbit_error, _range_flag
 from ..validation import real_in
 
 #: Columns of the per-step normal draws (fixed, so a stream's use never depends on the options).
@@ -82,8 +82,9 @@ def _noisy_target(d: float, alpha: float, xi_d: float, xi_a: float, sigma_d: flo
     ``sensing.orbit_errors`` and ``sensing.range_flags``)."""
     dn = _noisy_distance(d, sigma_d, xi_d)
     an = _noisy_bearing(alpha, sigma_a, xi_a)
-    in_d0 = dn <= 2.0 * R
-    return dn, an, dn - R, wrap(-an - 0.5 * PI), in_d0, in_d0 and dn >= r0
+    y_e, theta_e = _orbit_error(dn, an, R)
+    in_d0, in_range = _range_flag(dn, R, r0)
+    return dn, an, y_e, theta_e, in_d0, in_range
 
 
 @kernel
