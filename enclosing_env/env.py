@@ -23,7 +23,7 @@ from .core.reward import REWARD_COMPONENTS
 from .core.sim import BatchSim, StepResult
 
 #: The one name of the environment: PettingZoo's registry, ``metadata["name"]`` and RLlib's registry.
-ENV_ID = "enclosing/TargetEnclosing-v0"
+ENV_ID = "enclosing/TargetEnclosing-v1"
 RESET_OPTIONS = ("initial_state",)
 
 

@@ -5,7 +5,7 @@
 ``b·n + i`` being robot i of environment b; ``single_observation_space`` / ``single_action_space``
 are one robot's. It is registered as ``ENV_ID`` with Gymnasium's ``vector_entry_point``::
 
-    envs = gymnasium.make_vec("enclosing/TargetEnclosing-v0", num_envs=160)   # B = 32, n = 5
+    envs = gymnasium.make_vec("enclosing/TargetEnclosing-v1", num_envs=160)   # B = 32, n = 5
 
 (``make_vec``'s ``num_envs`` counts slots, so it must be a multiple of ``n_agents``; keyword
 arguments are ``EnclosingConfig`` fields, ``preset=``, ``split=``.)

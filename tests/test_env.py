@@ -38,7 +38,7 @@ def test_registry_and_metadata():
     md = enclosing_env.EnclosingParallelEnv.metadata
     assert {"name", "render_modes", "is_parallelizable", "render_fps"} <= set(md)
     assert isinstance(md["render_modes"], list)
-    assert md["name"] == enclosing_env.ENV_ID == "enclosing/TargetEnclosing-v0"  # one name everywhere
+    assert md["name"] == enclosing_env.ENV_ID == "enclosing/TargetEnclosing-v1"  # one name everywhere
     assert isinstance(enclosing_env.raw_env(), enclosing_env.EnclosingParallelEnv)
 
 

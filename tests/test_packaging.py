@@ -51,6 +51,8 @@ def _fingerprint() -> str:
 #: and record the change under the release in CHANGELOG.md.
 FINGERPRINTS = {
     "enclosing/TargetEnclosing-v0": "fe1fb36b9e17edd9485abec5c70bb3d13746981cf569466cd8c5418e52200cb8",
+    # v1: the compiled core (libm's atan2 and float64 sin/cos of the float32 readings: last bits)
+    "enclosing/TargetEnclosing-v1": "59c7e787034f733cbc7114c7869aa4b178233f990d3234d19ff79d1d957a3a21",
 }
 
 
