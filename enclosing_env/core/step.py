@@ -102,10 +102,37 @@ class Plan:
     options: np.ndarray         # its integer options (FO_…)
     weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
+    traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
+
+
+#: id(config) → (config, its plan): the step's lookup. Hashing a frozen config walks all of its
+#: fields (~5 µs); an identity hit does not. The config is held, so its id cannot be reused.
+_PLANS: dict[int, tuple[EnclosingConfig, Plan]] = {}
+
+
+def plan(config: EnclosingConfig) -> Plan:
+    """The configuration's ``Plan``: by identity first, then by value."""
+    hit = _PLANS.get(id(config))
+    if hit is not None and hit[0] is config:
+        return hit[1]
+    P = _plan(config)
+    if len(_PLANS) >= 256:
+        _PLANS.clear()
+    _PLANS[id(config)] = (config, P)
+    return P
+
+
+def _clear_plans() -> None:
+    """Forget every plan (tests that patch a plan use this)."""
+    _PLANS.clear()
+    _plan.cache_clear()
+
+
+plan.cache_clear = _clear_plans  # type: ignore[attr-defined]
 
 
 @lru_cache(maxsize=256)
-def plan(config: EnclosingConfig) -> Plan:
+def _plan(config: EnclosingConfig) -> Plan:
     lay = layout_for(config)
     extra = sum(len(EXTRA_FIELDS[g]) for g in config.obs_extras)
     bound = np.array([config.v_max, config.omega_max])
@@ -365,8 +392,8 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, robots, applied, FF, Bo, I,
                   clipped, trace_pos, trace_flags, trace_md, team, team_b, obs)
     m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
-    everyone = _everyone(k, B, n)
-    trace = PhysicsTrace(trace_pos, _static_trace(P.static_target, k, B), everyone, everyone,
+    everyone, target = _ideal_trace(P, B, n)
+    trace = PhysicsTrace(trace_pos, target, everyone, everyone,
                          trace_flags[0], trace_flags[1], trace_md)
     tm = TeamMetrics(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
     s = state.steps + 1
@@ -376,21 +403,18 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
                              np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
 
 
-@lru_cache(maxsize=64)
-def _everyone(k: int, B: int, n: int) -> np.ndarray:
-    """(k, B, n) all True, read-only: who is alive and present at each instant of the ideal world."""
-    a = np.ones((k, B, n), dtype=bool)
-    a.flags.writeable = False
-    return a
-
-
-@lru_cache(maxsize=64)
-def _static_trace(target: tuple[float, float], k: int, B: int) -> np.ndarray:
-    """(k, B, 2) the target at rest at each physics instant, read-only."""
-    t = np.empty((k, B, 2))
-    t[...] = target
-    t.flags.writeable = False
-    return t
+def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Read-only (k, B, n) all True (who is alive and present at each physics instant of the
+    ideal world) and (k, B, 2) the target at rest at each instant, made once per batch size."""
+    hit = P.traces.get(B)
+    if hit is None:
+        everyone = np.ones((P.k, B, n), dtype=bool)
+        target = np.empty((P.k, B, 2))
+        target[...] = P.static_target
+        for arr in (everyone, target):
+            arr.flags.writeable = False
+        hit = P.traces[B] = (everyone, target)
+    return hit
 
 
 # ---------------------------------------------------------------------- pieces
