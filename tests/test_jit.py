@@ -78,14 +78,38 @@ def _rollout(config: EnclosingConfig, B: int, steps: int, threads: int | None) -
     return out
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2 or jit.JIT_DISABLED, reason="needs two numba threads")
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two cores")
 @pytest.mark.parametrize("preset", [None, "realistic"])
-def test_threaded_kernels_give_the_serial_bits(preset):
+@pytest.mark.parametrize("B", [300, 7])  # sliced over the threads (≥ 64 per thread) or not
+def test_threads_give_the_serial_bits(preset, B):
     config = _config(preset, 30)
-    serial = _rollout(config, 64, 25, None)
-    threaded = _rollout(config, 64, 25, 2)
+    serial = _rollout(config, B, 25, None)
+    threaded = _rollout(config, B, 25, 2)
     assert jit.threads() == 1  # the simulator's setting is scoped to its own calls
-    assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, threaded))
+    assert len(serial) == len(threaded)
+    assert all(a.shape == b.shape and a.tobytes() == b.tobytes() for a, b in zip(serial, threaded))
+
+
+def test_sliced_fused_step_is_the_whole_batch_step():
+    """The sliced path itself (not only through BatchSim): every output equal to the serial one."""
+    from enclosing_env.core import step as core_step
+
+    config = EnclosingConfig(obs_mode="rl_nn", dt=0.1, obs_extras=("nearest", "neighbours"))
+    sim = BatchSim(config, 257)
+    sim.reset(seed=2)
+    actions = np.random.default_rng(5).uniform(-1, 1, (257, config.n_agents, 2)) * [4.0, 3.0]
+    P = core_step.plan(config)
+    assert P.fused
+    whole = core_step._fused_outputs(P, 257, config.n_agents)
+    core_step._fused_kernel(sim.world.robots, actions, P.bound3, sim.world.last_d, P.params, P.options, P.weights,
+                            *whole)
+    sliced = core_step._fused_sliced(P, sim.world, actions, P.bound3, 257, config.n_agents, 3)
+
+    def results(out):  # what a step exposes (the planes' scratch rows are the kernel's own)
+        robots, applied, FF, Bo, I, *rest = out
+        return [robots, applied, FF, Bo[:6], I[:3], *rest]
+
+    assert all(a.shape == b.shape and a.tobytes() == b.tobytes() for a, b in zip(results(whole), results(sliced)))
 
 
 _SCRIPT = """

@@ -1,10 +1,12 @@
 """The compiler: numba, and the scalar angle helpers every kernel shares.
 
 Every hot loop of the core is a numba function compiled once per machine (``cache=True``) and
-written as a plain loop over environments and robots in the paper's symbols. ``kernel`` compiles
-one Python function twice: ``.serial`` (the default) and ``.parallel``, whose outer ``prange``
-loop over environments runs on numba's threads (``set_threads``). Both run the same code, so
-their results are identical; only the schedule differs.
+written as a plain loop over environments and robots in the paper's symbols: ``inline`` for the
+per-robot and per-environment ("row") functions, inlined into their callers, and ``kernel`` for
+the loops over environments. Threads (``set_threads``) split the batch of the fused ideal-world
+step into slices run concurrently by the same serial kernel — no second, parallel compilation
+(numba's parallel loops compile slowly on kernels this size, and their on-disk cache does not
+tell them from the serial ones).
 
 ``NUMBA_DISABLE_JIT=1`` turns every kernel back into the Python function it was written as
 (``prange`` is then ``range``): slow, but every line can be stepped through in a debugger.
@@ -17,15 +19,16 @@ from __future__ import annotations
 
 import math
 import os
-import types
 from collections.abc import Callable
 from typing import Any
 
 import numba
 import numpy as np
-from numba import prange
 
-__all__ = ["JIT_DISABLED", "Kernel", "kernel", "inline", "prange", "set_threads", "threads", "check_threads", "pick",
+# Kernels loop over environments with ``prange``; compiled serially it is ``range``.
+prange = range
+
+__all__ = ["JIT_DISABLED", "kernel", "inline", "prange", "set_threads", "threads", "check_threads", "pick",
            "using_threads", "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
 
 PI = math.pi
@@ -44,37 +47,14 @@ def inline(fn: Callable) -> Callable:
     return numba.njit(inline="always", **_OPTIONS)(fn)
 
 
-class Kernel:
-    """A batch loop compiled serially and with numba's threads (see the module docstring)."""
-
-    def __init__(self, fn: Callable) -> None:
-        self.serial = numba.njit(**_OPTIONS)(fn)
-        self.parallel = numba.njit(parallel=True, **_OPTIONS)(_twin(fn)) if not JIT_DISABLED else self.serial
-        self.__name__ = fn.__name__
-        self.__doc__ = fn.__doc__
-        self.__wrapped__ = fn
-
-    def __call__(self, *args: Any) -> Any:
-        return (self.parallel if _THREADS[0] > 1 else self.serial)(*args)
+def kernel(fn: Callable) -> Callable:
+    """A batch loop over environments, compiled (serially: threads split the batch instead,
+    see ``set_threads``)."""
+    return numba.njit(**_OPTIONS)(fn)
 
 
-def _twin(fn: Callable) -> Callable:
-    """A copy of ``fn`` under its own name. numba's on-disk cache keys a function by its name and
-    line, not by ``parallel``: the serial and threaded compilations of one function would share an
-    entry (and load each other's machine code), so the threaded one gets a name of its own."""
-    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "__threaded", fn.__defaults__,
-                              fn.__closure__)
-    twin.__qualname__ = fn.__qualname__ + "__threaded"
-    twin.__doc__ = fn.__doc__
-    return twin
-
-
-def kernel(fn: Callable) -> Kernel:
-    return Kernel(fn)
-
-
-# numba's thread count; 1 (serial kernels) by default: this project's machines have two shared
-# cores, and at n = 5 a thread pays off only from B ≈ 1000 (benchmarks/bench_step.py --threads).
+# The thread count; 1 (serial) by default: this project's machines have two shared cores, and a
+# thread pays off only at large B (benchmarks/bench_step.py --threads).
 _THREADS = [1]
 
 
@@ -89,12 +69,11 @@ def check_threads(count: object) -> int:
 
 
 def set_threads(count: int | None) -> int:
-    """Run the batch kernels on ``count`` threads (1: serial; None: numba's default, all cores).
-    Returns the previous setting."""
+    """Step the ideal world on ``count`` threads (1: serial; None: one per core). Returns the
+    previous setting. The batch is cut into ``count`` slices, each run by the same compiled
+    kernel on its own thread (kernels release the GIL), so the results are the serial bits."""
     prev = _THREADS[0]
     count = check_threads(numba.config.NUMBA_NUM_THREADS if count is None else count)
-    if count > 1 and not JIT_DISABLED:
-        numba.set_num_threads(count)
     _THREADS[0] = count
     return prev
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -31,7 +32,7 @@ import numpy as np
 
 from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
-from .jit import kernel, pick, prange
+from .jit import kernel, pick, prange, threads
 from .metrics import (
     TeamMetrics,
     _min_distance_row,
@@ -380,27 +381,67 @@ def _fused_eligible(config: EnclosingConfig) -> bool:
 
 def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray) -> tuple[SimState, StepResult]:
     B, n = state.alive.shape
-    k = P.k
-    robots, applied = np.empty((B, n, 3)), np.empty((B, n, 2))
-    FF = np.empty((_FF_PLANES, B, n))
-    Bo, I = np.empty((B_PLANES, B, n), dtype=np.bool_), np.empty((I_PLANES, B, n), dtype=np.int64)
-    clipped = np.empty((B, n), dtype=np.bool_)
-    trace_pos, trace_flags = np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_)
-    trace_md, team, team_b = np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_)
-    obs = np.empty((B, n, P.layout.dim), dtype=np.float32)
     bound = P.bound3 if state.bounds is None else state.bounds
-    _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, robots, applied, FF, Bo, I,
-                  clipped, trace_pos, trace_flags, trace_md, team, team_b, obs)
+    T = threads()
+    if T > 1 and B >= _MIN_SLICE * T:
+        out = _fused_sliced(P, state, a, bound, B, n, T)
+    else:
+        out = _fused_outputs(P, B, n)
+        _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, *out)
+    robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b, obs = out
     m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
     everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace(trace_pos, target, everyone, everyone,
-                         trace_flags[0], trace_flags[1], trace_md)
+    trace = PhysicsTrace(trace_pos, target, everyone, everyone, trace_flags[0], trace_flags[1], trace_md)
     tm = TeamMetrics(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
     s = state.steps + 1
     state = state.evolve(robots=robots, steps=s, last_d=m.d)
     truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
     return state, StepResult(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
                              np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+
+
+#: The batch axis of each of ``_fused_kernel``'s outputs (in ``_fused_outputs`` order).
+_OUT_AXES = (0, 0, 1, 1, 1, 0, 1, 2, 1, 1, 1, 0)
+#: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
+_MIN_SLICE = 64
+
+
+def _fused_outputs(P: Plan, B: int, n: int) -> tuple[np.ndarray, ...]:
+    """Fresh output arrays of the fused kernel for B environments (a step never reuses them:
+    what it returns is the caller's to keep)."""
+    k = P.k
+    return (np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((_FF_PLANES, B, n)),
+            np.empty((B_PLANES, B, n), dtype=np.bool_), np.empty((I_PLANES, B, n), dtype=np.int64),
+            np.empty((B, n), dtype=np.bool_), np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_),
+            np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
+            np.empty((B, n, P.layout.dim), dtype=np.float32))
+
+
+def _fused_sliced(P: Plan, state: SimState, a: np.ndarray, bound: np.ndarray, B: int, n: int,
+                  T: int) -> tuple[np.ndarray, ...]:
+    """The fused kernel over T slices of the batch, one per thread, joined: every environment's
+    computation is the serial one, so are its bits."""
+    cuts = [B * t // T for t in range(T + 1)]
+    own_bounds = bound.shape[0] == B
+
+    def run(lo: int, hi: int) -> tuple[np.ndarray, ...]:
+        out = _fused_outputs(P, hi - lo, n)
+        _fused_kernel(state.robots[lo:hi], a[lo:hi], bound[lo:hi] if own_bounds else bound, state.last_d[lo:hi],
+                      P.params, P.options, P.weights, *out)
+        return out
+
+    parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
+    return tuple(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_OUT_AXES))
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(T: int) -> ThreadPoolExecutor:
+    pool = _POOLS.get(T)
+    if pool is None:
+        pool = _POOLS[T] = ThreadPoolExecutor(max_workers=T, thread_name_prefix="enclosing-step")
+    return pool
 
 
 def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
