@@ -72,6 +72,35 @@ def test_committed_model_loads_and_acts():
     assert len(ev) == 2 and np.isfinite(ev.columns["final_spacing_error"]).all()
 
 
+COMMITTED = sorted(p.parent for p in (MODEL.parent).glob("*/model.zip"))
+#: Every world-model condition preset (``paper`` is a start, not a world).
+CONDITION_PRESETS = ("default", "noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")
+
+
+@pytest.mark.parametrize("model_dir", COMMITTED, ids=lambda p: p.name)
+def test_committed_models_load_and_act_under_every_condition(model_dir):
+    from enclosing_env.core.config import PRESETS
+    from enclosing_env.core.observation import layout_for
+    from enclosing_env.leaderboard import condition_config
+    from enclosing_env.robustness import Condition
+    from enclosing_env.training.sb3 import load_controller
+
+    pol = load_controller(model_dir)
+    base = evaluation_config(pol.train_config, init="in_range", max_time=3.0)
+    world = ("target_motion", "sensor_noise", "actuator_noise", "failures")
+    for name in CONDITION_PRESETS:
+        ov = {k: v for k, v in PRESETS[name].items() if k in world}
+        if "failures" in ov:
+            ov["failures"] = {**ov["failures"], "time": (1.0, 1.5)}  # inside the 3 s episode
+        cfg = condition_config(base, base.n_agents, Condition(name, name, 0.0, ov))
+        cfg = cfg.replace(obs_extras=pol.train_config.obs_extras)  # the model reads its own groups
+        ev = evaluate(pol, cfg, episodes=2, seed=0, batch_size=2)
+        assert len(ev) == 2, name
+        assert np.isfinite(ev.columns["min_distance"]).all(), name
+        acts = pol.act(np.zeros((3, 2, layout_for(cfg).dim), np.float32))
+        assert acts.shape == (3, 2, 2) and np.isfinite(acts).all(), name
+
+
 def test_train_command_relative_out_summary_and_no_stale_files(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     stale = Path("run") / "checkpoints" / "model_999_steps.zip"

@@ -148,10 +148,10 @@ def side_by_side(learned: Any, base: Any, seed: int, path: Path) -> dict[str, fl
 def run(args: argparse.Namespace) -> int:
     from ..render.stats import plot_learning_curves, plot_spacing_bands
     from ..reporting import prepare_output_dir, write_json
-    from ..training.sb3 import SB3Policy, check_held_out
+    from ..training.sb3 import check_held_out, load_controller
     from ..training.task import evaluation_config
 
-    learned = SB3Policy.load(args.model)
+    learned = load_controller(args.model)
     check_held_out(learned.run_meta, args.seed)
     train_cfg = learned.train_config
     base = config_from_options(args, base=evaluation_config(train_cfg, max_time=60.0))

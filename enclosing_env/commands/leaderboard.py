@@ -47,9 +47,9 @@ class Learned:
         return f"learned ({Path(self.model_dir).name})"
 
     def _policy(self) -> Any:
-        from ..training.sb3 import SB3Policy
+        from ..training.sb3 import load_controller
 
-        return SB3Policy.load(self.model_dir)
+        return load_controller(self.model_dir)
 
     def cell_config(self, config: Any) -> Any:
         from ..training.task import evaluation_config

@@ -80,10 +80,10 @@ def run(args: argparse.Namespace) -> int:
             make_policy(spec, own)  # a bad spec fails before anything runs
         entries.append((spec, lambda cfg, spec=spec: make_policy(spec, cfg, seed=args.seed), own))
     for model_dir in args.model:
-        from ..training.sb3 import SB3Policy, check_held_out
+        from ..training.sb3 import check_held_out, load_controller
         from ..training.task import evaluation_config
 
-        learned = SB3Policy.load(model_dir)  # ValueError naming the directory if it holds no model
+        learned = load_controller(model_dir)  # ValueError naming the directory if it holds no model
         check_held_out(learned.run_meta, args.seed)
         own = evaluation_config(learned.train_config, init=base.init, max_time=base.max_time, n_agents=base.n_agents)
         entries.append((f"learned ({Path(model_dir).name})", lambda cfg, p=learned: p, own))

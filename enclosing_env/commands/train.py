@@ -24,6 +24,14 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="training seed")
     p.add_argument("--reward", default=DEFAULT_REWARD, choices=sorted(REWARDS),
                    help="named reward weights; --reward-weights / --set reward_weights.KEY=V change some of them")
+    p.add_argument("--conditions", default=None, metavar="NAMES",
+                   help="train over world models: a mixture name or comma-separated conditions, one group of "
+                        "environments each (names: `enclosing-env train --list-conditions`); default: the "
+                        "configuration's own world")
+    p.add_argument("--list-conditions", action="store_true", help="print the training conditions and mixtures, exit")
+    p.add_argument("--init-model", default=None, metavar="DIR",
+                   help="start from a trained SB3 run directory's weights and normalisation (fine-tuning; new "
+                        "observation fields start with zero weight)")
     p.add_argument("--algo-kwargs", type=json_object, default=None,
                    help="JSON object of algorithm arguments (SB3 constructor / RLlib PPOConfig.training)")
     p.add_argument("--checkpoint-freq", type=nonneg_int, default=2_000_000,
@@ -34,6 +42,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     v.add_argument("--eval-freq", type=nonneg_int, default=EVAL_DEFAULTS["eval_freq"],
                    help="evaluate every this many agent-steps, keep the best in OUT/best (0: only at the end)")
     v.add_argument("--eval-episodes", type=positive_int, default=EVAL_DEFAULTS["eval_episodes"], help="episodes")
+    v.add_argument("--eval-conditions", default=None, metavar="NAMES",
+                   help="with --conditions: the conditions of the training-time evaluation, which share "
+                        "--eval-episodes (default: the training conditions)")
     v.add_argument("--eval-seed", type=int, default=EVAL_DEFAULTS["eval_seed"], help="seed of the starts")
     v.add_argument("--eval-max-time", type=float, default=EVAL_DEFAULTS["eval_max_time"], help="episode length (s)")
     s = p.add_argument_group("stable-baselines3 (--backend sb3)")
@@ -60,8 +71,29 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..training.task import learned_summary, task_defaults
 
+    if args.list_conditions:
+        from ..training.mixture import MIXTURES, TRAIN_CONDITIONS
+
+        for name, ov in TRAIN_CONDITIONS.items():
+            print(f"{name}: {ov or 'the ideal world'}")
+        for name, conds in MIXTURES.items():
+            print(f"mixture {name}: {','.join(conds)}")
+        return 0
     config = config_from_options(args, defaults=task_defaults(args.reward))
+    conditions = None
+    if args.conditions is not None:
+        from ..training.mixture import parse_conditions
+
+        conditions = parse_conditions(args.conditions)  # an unknown name fails before anything runs
+    if args.eval_conditions is not None:
+        if conditions is None:
+            raise ValueError("--eval-conditions needs --conditions (a mixture to train on)")
+        from ..training.mixture import parse_conditions
+
+        parse_conditions(args.eval_conditions)
     if args.backend == "rllib":
+        if conditions is not None or args.init_model is not None:
+            raise ValueError("--conditions and --init-model are available with --backend sb3 only")
         return _run_rllib(args, config)
     from ..training.sb3 import _algorithm_class, train
 
@@ -74,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     run_dir = train(config, args.out, total_timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed,
                     algo=args.algo, algo_kwargs=args.algo_kwargs, eval_episodes=args.eval_episodes,
                     eval_seed=args.eval_seed, eval_freq=args.eval_freq, eval_max_time=args.eval_max_time,
-                    checkpoint_freq=args.checkpoint_freq, tensorboard=args.tensorboard, progress=not args.quiet)
+                    checkpoint_freq=args.checkpoint_freq, tensorboard=args.tensorboard, progress=not args.quiet,
+                    conditions=conditions, eval_conditions=args.eval_conditions, init_model=args.init_model)
     with (run_dir / "learning_curve.csv").open(newline="") as fh:
         last = {k: float(v) for k, v in list(csv.DictReader(fh))[-1].items()}
     print(f"{args.algo} learned, " + learned_summary(last))

@@ -13,6 +13,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,11 @@ from .task import EVAL_DEFAULTS, LEARNING_CURVE_COLUMNS, best_key, evaluation_co
 
 #: What a run directory holds (removed first when a run is repeated into the same directory).
 RUN_FILES: tuple[str, ...] = ("model.zip", "vecnormalize.pkl", "config.json", "learning_curve.csv",
-                              "learning_curve.png", "checkpoints", "best")
+                              "learning_curve.png", "validation.csv", "checkpoints", "best")
+
+#: Columns of ``validation.csv`` (a mixture's training-time evaluation, one row per condition).
+VALIDATION_COLUMNS: tuple[str, ...] = ("timesteps", "condition", "episodes", "success", "success_fine",
+                                       "median_convergence_time", "d0_exit_rate", "pair_below_5cm_rate")
 
 #: PPO settings that learned in the prototype study (baselines/README.md).
 PPO_DEFAULTS: dict[str, Any] = dict(
@@ -97,6 +102,7 @@ class SB3Policy:
             raise ValueError(f"{what}: {model_file} cannot be loaded ({type(err).__name__}: {err})") from None
         cfg = EnclosingConfig.from_dict(env)
         pol = cls.from_model(model, vn, cfg, deterministic)
+        pol.vecnormalize = vn  # type: ignore[attr-defined]
         pol.train_config = cfg  # type: ignore[attr-defined]
         pol.run_meta = meta  # type: ignore[attr-defined]
         return pol
@@ -111,6 +117,30 @@ class SB3Policy:
         a, _ = self.model.predict(self.normalize(flat), deterministic=self.deterministic)
         phys = np.clip(np.asarray(a, np.float64), -1.0, 1.0) * self.action_scale
         return phys.reshape(obs.shape[:-1] + (2,))
+
+
+def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
+    """The controller a run directory describes: its ``SB3Policy``, wrapped in the safety filter
+    (``policies.safety_filter.SafetyFilter``) when its config.json has a ``"safety_filter"``
+    object (the filter's parameters; ``{}`` for the defaults). Either way the result has
+    ``train_config`` (the configuration to evaluate it in: the filter's adds the nearest-robot
+    group) and ``run_meta``. ``ValueError`` if it is not a trained model or the parameters are bad."""
+    from ..policies.safety_filter import SafetyFilter
+
+    pol = SB3Policy.load(run_dir, deterministic=deterministic)
+    params = pol.run_meta.get("safety_filter")  # type: ignore[attr-defined]
+    if params is None:
+        return pol
+    if not isinstance(params, dict):
+        raise ValueError(f"{str(run_dir)!r}: safety_filter={params!r} in config.json must be an object of "
+                         "the filter's parameters")
+    try:
+        wrapped = SafetyFilter(pol, pol.train_config, **params)  # type: ignore[attr-defined]
+    except TypeError as err:
+        raise ValueError(f"{str(run_dir)!r}: safety_filter={params!r} in config.json is invalid ({err})") from None
+    wrapped.train_config = wrapped.config  # type: ignore[attr-defined]
+    wrapped.run_meta = pol.run_meta  # type: ignore[attr-defined]
+    return wrapped
 
 
 def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> None:
@@ -140,8 +170,11 @@ def _algorithm_class(name: str) -> Any:
 
 
 # ---------------------------------------------------------------------- callbacks
-def _callbacks(run_dir: Path, eval_cfg: EnclosingConfig, eval_episodes: int, eval_seed: int,
+def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval_episodes: int, eval_seed: int,
                eval_freq: int, checkpoint_freq: int, total: int, progress: bool, slots: int) -> list[Any]:
+    """``eval_cfgs``: (condition, configuration) pairs; with more than one, ``eval_episodes`` are
+    shared among them (at least 10 each), the learning curve pools their episodes and
+    ``validation.csv`` holds one row per condition."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from ..evaluation import evaluate, summarize
@@ -153,6 +186,7 @@ def _callbacks(run_dir: Path, eval_cfg: EnclosingConfig, eval_episodes: int, eva
         def __init__(self) -> None:
             super().__init__()
             self.rows: list[dict[str, float]] = []
+            self.val_rows: list[dict[str, Any]] = []
             self.best = (-1.0, -1.0, -math.inf)
             self.t0 = time.perf_counter()
             self.next_eval = 0
@@ -163,17 +197,30 @@ def _callbacks(run_dir: Path, eval_cfg: EnclosingConfig, eval_episodes: int, eva
         def _evaluate(self) -> None:
             vn = self.model.get_vec_normalize_env()
             pol = SB3Policy.from_model(self.model, vn, self.training_env_config)
-            ev = evaluate(pol, eval_cfg, eval_episodes, seed=eval_seed, batch_size=eval_episodes,
-                          split="validation")
+            per = eval_episodes if len(eval_cfgs) == 1 else max(10, -(-eval_episodes // len(eval_cfgs)))
+            pooled: dict[str, list[np.ndarray]] = {}
+            for name, cfg in eval_cfgs:
+                cols = evaluate(pol, cfg, per, seed=eval_seed, batch_size=per, split="validation").columns
+                for k, v in cols.items():
+                    pooled.setdefault(k, []).append(np.asarray(v))
+                if len(eval_cfgs) > 1:
+                    s = summarize(cols)
+                    self.val_rows.append({
+                        "timesteps": int(self.num_timesteps), "condition": name, "episodes": per,
+                        "success": s["success_rate"], "success_fine": s["success_rate_fine"],
+                        "median_convergence_time": s["convergence_time_median"],
+                        "d0_exit_rate": s["d0_exit_rate"], "pair_below_5cm_rate": s.get("pair_below_5cm_rate", np.nan)})
+            if self.val_rows:
+                write_rows_csv(self.val_rows, run_dir / "validation.csv", VALIDATION_COLUMNS)
             buf = self.model.ep_info_buffer
             ep_rew = float(np.mean([e["r"] for e in buf])) if buf else float("nan")
             row = learning_curve_row(self.num_timesteps, time.perf_counter() - self.t0, ep_rew,
-                                     summarize(ev.columns))
+                                     summarize({k: np.concatenate(v) for k, v in pooled.items()}))
             self.rows.append(row)
             for k, v in row.items():
                 self.logger.record(f"eval/{k}", v)
             write_rows_csv(self.rows, run_dir / "learning_curve.csv", LEARNING_CURVE_COLUMNS)
-            key = best_key(row)
+            key = best_key(row, coarse_first=len(eval_cfgs) > 1)
             if key > self.best:
                 self.best = key
                 (run_dir / "best").mkdir(exist_ok=True)
@@ -225,19 +272,40 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
           eval_freq: int = EVAL_DEFAULTS["eval_freq"], eval_max_time: float = EVAL_DEFAULTS["eval_max_time"],
           checkpoint_freq: int = 2_000_000, tensorboard: str | None = None,
           progress: bool = True, torch_threads: int = 1, net_arch: tuple[int, ...] = (64, 64),
-          log_std_init: float = -0.5, lr_schedule: str = "linear") -> Path:
+          log_std_init: float = -0.5, lr_schedule: str = "linear",
+          conditions: Sequence[str] | str | None = None,
+          eval_conditions: Sequence[str] | str | None = None, init_model: str | Path | None = None) -> Path:
     """Train an SB3 algorithm with parameter sharing; returns the run directory.
 
     ``total_timesteps`` counts agent-steps (one per robot per environment step), as SB3 counts
     slots. Evaluation during training uses seed ``eval_seed`` (disjoint from test seeds).
+    ``conditions``: a mixture of world-model conditions (``training.mixture``: names, "a,b,c" or
+    a mixture name) — the environments are split into one group per condition, and the
+    training-time evaluation shares its episodes among ``eval_conditions`` (default: the same
+    conditions; validation split). ``init_model``: a run directory whose weights and
+    normalisation statistics start this run (fine-tuning; ``warm_start``).
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from ..vector import EnclosingVecEnv
 
+    from .mixture import MixtureVecEnv, condition_config, describe, mixture_config, parse_conditions
+
     torch.set_num_threads(torch_threads)
+    conds = parse_conditions(conditions) if conditions is not None else None
+    if conds is not None:
+        if n_envs < len(conds):
+            raise ValueError(f"n_envs={n_envs} is invalid: a mixture of {len(conds)} conditions needs at least "
+                             f"{len(conds)} environments")
+        config = mixture_config(config, conds)
+    val = None if eval_conditions is None else parse_conditions(eval_conditions)
+    if val is not None:
+        if conds is None:
+            raise ValueError("eval_conditions needs conditions (a mixture to train on)")
+        config = mixture_config(config, conds + val)
     algo_cls = _algorithm_class(algo)  # before touching the run directory: a typo costs nothing
+    source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
     kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
     kwargs.update(algo_kwargs or {})
@@ -254,15 +322,26 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
         # the random-stream families (core.streams): no test seed can replay these episodes
         "train_split": "train", "eval_split": "validation",
     }
+    if init_model is not None:
+        meta["init_model"] = str(init_model)
+    if conds is not None:
+        sizes = [len(a) for a in np.array_split(np.arange(n_envs), len(conds))]
+        meta["conditions"] = describe(conds, sizes)
+        meta["eval_conditions"] = list(dict.fromkeys(val or conds))
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2, default=str))
 
-    venv = EnclosingVecEnv(config, num_envs=n_envs, seed=seed)
+    venv = (EnclosingVecEnv(config, num_envs=n_envs, seed=seed) if conds is None
+            else MixtureVecEnv(config, conds, num_envs=n_envs, seed=seed))
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=kwargs.get("gamma", 0.99))
     model = algo_cls("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
                      tensorboard_log=tensorboard, **kwargs)
+    if source is not None:
+        warm_start(model, venv, source, config)
     eval_cfg = evaluation_config(config, init="in_range", max_time=eval_max_time)
-    cbs = _callbacks(run_dir, eval_cfg, eval_episodes, eval_seed, eval_freq, checkpoint_freq,
+    eval_cfgs = ([("train", eval_cfg)] if conds is None else
+                 [(c, condition_config(eval_cfg, c, config.obs_extras)) for c in dict.fromkeys(val or conds)])
+    cbs = _callbacks(run_dir, eval_cfgs, eval_episodes, eval_seed, eval_freq, checkpoint_freq,
                      total_timesteps, progress, venv.num_envs)
     cbs[0].training_env_config = config
     model.learn(total_timesteps=total_timesteps, callback=cbs, tb_log_name=run_dir.name)
@@ -271,6 +350,53 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     plot_learning_curve(run_dir / "learning_curve.csv", run_dir / "learning_curve.png")
     venv.close()
     return run_dir
+
+
+def warm_start(model: Any, venv: Any, source: SB3Policy, config: EnclosingConfig) -> None:
+    """Start ``model`` (and the ``VecNormalize`` ``venv``) from a trained policy: its weights and
+    observation/return statistics. The new observation layout may add fields to the source's
+    (e.g. the rates and age of a world-model mixture): their first-layer weights start at 0, so
+    the warm-started policy acts exactly as the source at first. ``ValueError`` when the source
+    reads a field the new layout lacks, or the networks differ in shape."""
+    import torch
+
+    from ..core.observation import layout_for
+
+    src_cfg = source.train_config  # type: ignore[attr-defined]
+    old, new = layout_for(src_cfg), layout_for(config)
+    missing = [f for f in old.fields if f not in new.fields]
+    if missing:
+        raise ValueError(f"init_model reads observation fields {missing} that this run's layout lacks")
+    for name in ("dt", "action_scale", "action_mode"):
+        if getattr(src_cfg, name) != getattr(config, name):
+            raise ValueError(f"init_model was trained with {name}={getattr(src_cfg, name)!r}, this run has "
+                             f"{getattr(config, name)!r}")
+    idx = torch.as_tensor([new[f] for f in old.fields])
+    src_state = source.model.policy.state_dict()
+    state = model.policy.state_dict()
+    for key, value in src_state.items():
+        if key not in state:
+            raise ValueError(f"init_model's network has {key!r}, which this run's network lacks")
+        target = state[key]
+        if key.endswith("net.0.weight") and value.shape[1] == old.dim and target.shape[1] == new.dim \
+                and value.shape[0] == target.shape[0]:
+            w = torch.zeros_like(target)
+            w[:, idx] = value
+            state[key] = w
+        elif value.shape == target.shape:
+            state[key] = value.clone()
+        else:
+            raise ValueError(f"init_model's {key} has shape {tuple(value.shape)}, this run's {tuple(target.shape)} "
+                             "(give the same --net-arch)")
+    model.policy.load_state_dict(state)
+    rms = venv.obs_rms
+    sel = idx.numpy()
+    rms.mean[sel] = source.obs_mean
+    rms.var[sel] = source.obs_var
+    src_vn = getattr(source, "vecnormalize", None)
+    if src_vn is not None:
+        rms.count = float(src_vn.obs_rms.count)
+        venv.ret_rms = src_vn.ret_rms
 
 
 def plot_learning_curve(csv_path: str | Path, png_path: str | Path, title: str | None = None) -> Path:

@@ -95,11 +95,16 @@ def learning_curve_row(timesteps: int, wall_s: float, ep_rew_mean: float,
     }
 
 
-def best_key(row: Mapping[str, Any]) -> tuple[float, float, float]:
+def best_key(row: Mapping[str, Any], coarse_first: bool = False) -> tuple[float, float, float]:
     """Order of learning-curve rows for keeping the best model: highest success at the fine
-    tolerance, then at the coarse one, then the fastest median convergence (fine)."""
+    tolerance, then at the coarse one, then the fastest median convergence (fine).
+    ``coarse_first`` (training over a mixture of world models, where noise and a moving target
+    make the fine tolerance unreachable in some conditions): the coarse tolerance first."""
     conv = row["median_convergence_time_fine"]
-    return (row["success_fine"], row["success"], -(conv if not math.isnan(conv) else math.inf))
+    t = -(conv if not math.isnan(conv) else math.inf)
+    if coarse_first:
+        return (row["success"], row["success_fine"], t)
+    return (row["success_fine"], row["success"], t)
 
 
 def learned_summary(row: Mapping[str, Any]) -> str:
