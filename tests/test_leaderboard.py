@@ -116,3 +116,24 @@ def test_ray_gives_the_rows_of_a_local_run(monkeypatch) -> None:
         for k in a:
             if k != "wall_time_s":  # identical, NaN included
                 assert a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k])), k
+
+
+def test_merge_keeps_earlier_rows_and_adds_the_new_ones(tmp_path) -> None:
+    first = tmp_path / "a"
+    quick = ["leaderboard", "--quick", "--quiet", "--max-time", "2", "--kind", "constant"]
+    assert main([*quick, "--policy", "hybrid", "--policy", "zero", "--out", str(first)]) == 0
+    second = tmp_path / "b"
+    assert main([*quick, "--policy", "zero", "--policy", "splay", "--merge", str(first / "leaderboard.csv"),
+                 "--out", str(second)]) == 0
+    with open(first / "leaderboard.csv") as f:
+        old = list(csv.DictReader(f))
+    with open(second / "leaderboard.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(dict.fromkeys(r["policy"] for r in rows)) == ["hybrid", "zero", "splay"]
+    assert [r for r in rows if r["policy"] == "hybrid"] == [r for r in old if r["policy"] == "hybrid"]
+    conds = list(dict.fromkeys(r["condition"] for r in old))
+    assert [r["condition"] for r in rows][::3] == conds  # grouped by condition, in the earlier order
+    assert "| ideal | splay |" in (second / "leaderboard.md").read_text()
+    assert main([*quick, "--episodes", "3", "--policy", "zero", "--merge", str(first / "leaderboard.csv"),
+                 "--out", str(tmp_path / "c")]) == 2
+    assert main([*quick, "--merge", str(tmp_path / "nothing.csv"), "--out", str(tmp_path / "d")]) == 2

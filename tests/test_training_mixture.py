@@ -14,9 +14,7 @@ from enclosing_env.training.mixture import (  # noqa: E402
     MIXTURES,
     TRAIN_CONDITIONS,
     MixtureVecEnv,
-    condition_config,
     group_seed,
-    mixture_config,
     parse_conditions,
 )
 from enclosing_env.training.sb3 import SB3Policy, train, warm_start  # noqa: E402

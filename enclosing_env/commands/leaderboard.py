@@ -88,6 +88,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="a Ray cluster to run the cells on, one task per cell ('auto', 'ray://HOST:10001', "
                         "or 'local' to start one here); the same rows as a local run")
     p.add_argument("--batch-size", type=opt.positive_int, default=1000, help="episodes simulated at once")
+    p.add_argument("--merge", default=None, metavar="CSV",
+                   help="an earlier leaderboard.csv (same seed, episodes and base configuration) whose rows join "
+                        "this run's; without --policy, only the --model rows are computed")
     opt.add_out(p, "runs/leaderboard")
     opt.add_quiet(p)
     opt.add_config_options(p, defaults=_DEFAULTS)
@@ -97,6 +100,48 @@ def default_policies() -> list[str]:
     from ..policies.registry import available_policies
 
     return [p for p in available_policies() if p not in ("random", "zero")]
+
+
+def _read_rows(path: str, episodes: int) -> list[dict[str, Any]]:
+    """The rows of an earlier leaderboard.csv, typed; ``ValueError`` if it is not one or its
+    episode count differs from this run's."""
+    import csv
+    import math
+
+    from ..leaderboard import ROW_KEYS
+
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as err:
+        raise ValueError(f"--merge {path!r} cannot be read ({err})") from None
+    if not rows or set(ROW_KEYS) - set(rows[0]):
+        raise ValueError(f"--merge {path!r} is not a leaderboard.csv (columns {sorted(ROW_KEYS)})")
+    text = ("policy", "condition", "family", "kind")
+    out = []
+    for r in rows:
+        row: dict[str, Any] = {}
+        for k in ROW_KEYS:
+            v = r[k]
+            row[k] = v if k in text else (int(float(v)) if k in ("n", "episodes") else
+                                          (float(v) if v not in ("", "nan") else math.nan))
+        out.append(row)
+    bad = sorted({r["episodes"] for r in out} - {episodes})
+    if bad:
+        raise ValueError(f"--merge {path!r} has cells of {bad} episodes, this run {episodes}: give --episodes "
+                         f"{bad[0]} to merge them")
+    return out
+
+
+def _merge(previous: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Earlier rows and this run's, ordered by n, then condition (the earlier order), then
+    policy; a policy computed again replaces its earlier rows."""
+    fresh = {r["policy"] for r in new}
+    rows = [r for r in previous if r["policy"] not in fresh] + list(new)
+    ns = list(dict.fromkeys(r["n"] for r in rows))
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    pols = list(dict.fromkeys(r["policy"] for r in rows))
+    return sorted(rows, key=lambda r: (ns.index(r["n"]), conds.index(r["condition"]), pols.index(r["policy"])))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -124,7 +169,9 @@ def run(args: argparse.Namespace) -> int:
     episodes = args.episodes or (QUICK["episodes"] if args.quick else EPISODES)
     conds = families(kinds=tuple(args.kind) if args.kind else TARGET_KINDS, speed=args.speed,
                      failure_time=(base.episode_time / 3.0, base.episode_time / 2.0))
-    entries: list[Any] = [Registered(spec, seed=args.seed) for spec in (args.policy or default_policies())]
+    previous = _read_rows(args.merge, episodes) if args.merge else []
+    specs = args.policy if args.policy else ([] if args.merge else default_policies())
+    entries: list[Any] = [Registered(spec, seed=args.seed) for spec in specs]
     for e in entries:  # a bad spec fails before anything runs
         e.build(e.cell_config(base))
     for model_dir in args.model:
@@ -136,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
     rows = run_leaderboard(entries, base, ns, conds, episodes, args.seed, address=args.address,
                            batch_size=args.batch_size, log=None if args.quiet else (lambda s: print(s, flush=True)))
     wall = time.perf_counter() - t0
+    if previous:
+        rows = _merge(previous, rows)
     write_rows_csv(rows, out / "leaderboard.csv", ROW_KEYS)
     md = ("## Success at tol 0.01, held for the final 5 s\n" + summary_markdown(rows)
           + "\n## Success at tol 0.05\n" + summary_markdown(rows, "success_rate")

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -289,7 +289,6 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from ..vector import EnclosingVecEnv
-
     from .mixture import MixtureVecEnv, condition_config, describe, mixture_config, parse_conditions
 
     torch.set_num_threads(torch_threads)
