@@ -47,12 +47,16 @@ HEADLINE_TABLE = (
 )
 
 
-def entries(models: list[str], seed: int, bare: bool, filtered: bool) -> list[tuple[str, Any, Any]]:
+def entries(models: list[str], seed: int, bare: bool, filtered: bool,
+            filter_only: bool = False) -> list[tuple[str, Any, Any]]:
     out = []
     for m in models:
         name = Path(m).name if Path(m).name != "best" else Path(m).parent.name
         ctrl = load_controller(m)
         check_held_out(ctrl.run_meta, seed)
+        if filter_only and not isinstance(ctrl, SafetyFilter):
+            out.append((f"{name} + filter", _filtered(ctrl)))
+            continue
         out.append((name, ctrl))
         if bare and isinstance(ctrl, SafetyFilter):
             out.append((f"{name} (no filter)", ctrl.inner))
@@ -72,9 +76,11 @@ def _base(own: Any, n: int) -> Any:
 
 
 def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only)
     conds = conditions(noise=(0.03, 0.1), dropout=(), speeds=(0.3,), kinds=("constant", "random_walk"), actuator=0.0)
     conds = [c for c in conds if c.name != "stall 1"] + [STALL_DETECT]
+    if args.only_ideal:
+        conds = conds[:1]
     rows = []
     for label, factory, own in ents:
         for n, cs in [(5, conds)] + [(n, conds[:1]) for n in args.sizes]:
@@ -86,7 +92,7 @@ def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only)
     conds = conditions(noise=(0.003, 0.01, 0.03, 0.1), dropout=(), speeds=(0.1, 0.3, 1.0),
                        kinds=("constant", "random_walk"), actuator=0.0)
     conds = [c for c in conds if c.family != "failure"]
@@ -117,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", type=int, nargs="*", default=[3, 8, 12, 30], help="headline: team sizes, ideal world")
     p.add_argument("--no-filter", action="store_true", help="also evaluate a filtered model without its filter")
     p.add_argument("--filter", action="store_true", help="also evaluate an unfiltered model with the default filter")
+    p.add_argument("--filter-only", action="store_true",
+                   help="evaluate an unfiltered model only with the default filter")
+    p.add_argument("--only-ideal", action="store_true", help="headline: the ideal world only")
     p.add_argument("--merge", default=None, help="sweep: a robustness.csv whose rows (other policies) join the table")
     p.add_argument("--keep", nargs="*", default=["hybrid", "hybrid_smooth", "learned (ppo_n5)"],
                    help="sweep: the policies of --merge to keep")
