@@ -93,8 +93,8 @@ def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
     ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only)
-    conds = conditions(noise=(0.003, 0.01, 0.03, 0.1), dropout=(), speeds=(0.1, 0.3, 1.0),
-                       kinds=("constant", "random_walk"), actuator=0.0)
+    conds = conditions(noise=args.noise, dropout=(), speeds=args.speeds, kinds=("constant", "random_walk"),
+                       actuator=0.0)
     conds = [c for c in conds if c.family != "failure"]
     rows = []
     for label, factory, own in ents:
@@ -126,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filter-only", action="store_true",
                    help="evaluate an unfiltered model only with the default filter")
     p.add_argument("--only-ideal", action="store_true", help="headline: the ideal world only")
+    p.add_argument("--noise", type=float, nargs="*", default=[0.003, 0.01, 0.03, 0.1], help="sweep: noise σ")
+    p.add_argument("--speeds", type=float, nargs="*", default=[0.1, 0.3, 1.0], help="sweep: target speeds (m/s)")
     p.add_argument("--merge", default=None, help="sweep: a robustness.csv whose rows (other policies) join the table")
     p.add_argument("--keep", nargs="*", default=["hybrid", "hybrid_smooth", "learned (ppo_n5)"],
                    help="sweep: the policies of --merge to keep")

@@ -186,6 +186,8 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Any) -> Any:
             for ki, kind in enumerate(kinds):
                 tp = sorted([(r["level"], r) for r in rows if r["policy"] == pol and r["dt"] == dt
                              and r["family"] == "target" and r["kind"] == kind], key=lambda x: x[0])
+                if not tp:  # this (policy, dt) has no row of this kind: no empty legend entry
+                    continue
                 if base is not None:
                     tp = [(0.0, base)] + tp
                 mk = "osD^v"[ki % 5]
