@@ -11,9 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .jit import PI, TWO_PI, inline, kernel, pick, prange, wrap
+from .records import fast_record
 from .sensing import Measurements
 
 
+@fast_record
 @dataclass(frozen=True)
 class TeamMetrics:
     """Episode-level quantities at one instant, each (B,)."""

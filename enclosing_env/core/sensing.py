@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .jit import TWO_PI, angle_mod_2pi_s, inline, kernel, pick, prange, wrap
+from .records import fast_record
 
 
 def angle_mod_2pi(a: np.ndarray) -> np.ndarray:
@@ -177,6 +178,7 @@ def range_flags(d: np.ndarray, R: float, r0: float) -> tuple[np.ndarray, np.ndar
 
 
 # ------------------------------------------------------------------ separation angles ψ±
+@fast_record
 @dataclass(frozen=True)
 class Separation:
     """ψ± and the neighbour relation (each (B, n)); unavailable entries are 0 / −1."""
@@ -324,6 +326,7 @@ def separation_angles(phi: np.ndarray, in_range: np.ndarray) -> Separation:
 
 
 # ------------------------------------------------------------------ relay
+@fast_record
 @dataclass(frozen=True)
 class Relay:
     """What a robot that does not sense the target follows (each (B, n)).
@@ -437,6 +440,7 @@ def relay(state: np.ndarray, target_sensed: np.ndarray, sensing_radius: float,
 
 
 # ------------------------------------------------------------------ nearest robot
+@fast_record
 @dataclass(frozen=True)
 class Nearest:
     """The nearest other robot within the sensing radius, as robot i measures it (Fig. 1):
@@ -504,6 +508,7 @@ def nearest_robot(state: np.ndarray, sensing_radius: float = np.inf,
 
 
 # ------------------------------------------------------------------ the two angular neighbours
+@fast_record
 @dataclass(frozen=True)
 class Neighbours:
     """Distance d_ij and bearing α_ij (in robot i's frame, Fig. 1) of the two angular neighbours
@@ -548,6 +553,7 @@ def neighbour_offsets(state: np.ndarray, sep: Separation) -> Neighbours:
 
 
 # ------------------------------------------------------------------ everything at once
+@fast_record
 @dataclass(frozen=True)
 class Measurements:
     """Everything a robot can measure, plus the truth the env and metrics use. Each (B, n)."""
@@ -648,8 +654,8 @@ def sense(state: np.ndarray, R: float, r0: float, target: Any,
 def measurements_from_planes(F: np.ndarray, Bo: np.ndarray, I: np.ndarray, nearest: bool,
                              neighbours: bool) -> Measurements:
     """The ``Measurements`` record over the planes ``_sense_row`` wrote (views, no copies)."""
-    sep = Separation(F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV])
-    return Measurements(F[_F_PHI], F[_F_D], F[_F_ALPHA], F[_F_YE], F[_F_THE], Bo[_B_D0], Bo[_B_RNG],
-                        Bo[_B_SENSED], sep, Relay(Bo[_B_RELAY], I[_I_RELAY], F[_F_RD], F[_F_RB]),
-                        Nearest(Bo[_B_NEAR], F[_F_ND], F[_F_NB]) if nearest else None,
-                        Neighbours(F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB]) if neighbours else None)
+    sep = Separation.of(F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV])
+    return Measurements.of(F[_F_PHI], F[_F_D], F[_F_ALPHA], F[_F_YE], F[_F_THE], Bo[_B_D0], Bo[_B_RNG],
+                           Bo[_B_SENSED], sep, Relay.of(Bo[_B_RELAY], I[_I_RELAY], F[_F_RD], F[_F_RB]),
+                           Nearest.of(Bo[_B_NEAR], F[_F_ND], F[_F_NB]) if nearest else None,
+                           Neighbours.of(F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB]) if neighbours else None)

@@ -15,6 +15,7 @@ import numpy as np
 
 from .metrics import TeamMetrics
 from .models.target import TargetState
+from .records import fast_record
 from .sensing import Measurements
 from .streams import Root
 
@@ -73,6 +74,7 @@ class SimState:
         return new
 
 
+@fast_record
 @dataclass(frozen=True)
 class PhysicsTrace:
     """The step at physics resolution: k instants t_k + j·h, j = 1 … k (the last is the new state).
@@ -91,6 +93,7 @@ class PhysicsTrace:
     min_distance: np.ndarray
 
 
+@fast_record
 @dataclass(frozen=True)
 class StepResult:
     """What one step produced. Arrays are (B, n) unless noted.

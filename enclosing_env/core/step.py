@@ -391,13 +391,13 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b, obs = out
     m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
     everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace(trace_pos, target, everyone, everyone, trace_flags[0], trace_flags[1], trace_md)
-    tm = TeamMetrics(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
+    trace = PhysicsTrace.of(trace_pos, target, everyone, everyone, trace_flags[0], trace_flags[1], trace_md)
+    tm = TeamMetrics.of(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
     s = state.steps + 1
     state = state.evolve(robots=robots, steps=s, last_d=m.d)
     truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
-    return state, StepResult(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
-                             np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+    return state, StepResult.of(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
+                                np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
 
 
 #: The batch axis of each of ``_fused_kernel``'s outputs (in ``_fused_outputs`` order).
