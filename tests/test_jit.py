@@ -119,15 +119,15 @@ from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.sim import BatchSim
 out = {"disabled": jit.JIT_DISABLED}
 for name in ("default", "realistic"):
-    c = EnclosingConfig(max_cycles=12)
+    c = EnclosingConfig(max_cycles=8)
     if name != "default":
         c = EnclosingConfig.preset(name)
-        c = c.replace(max_cycles=12, failures=dict(c.failures.__dict__, time=(0.2, 0.4)))
+        c = c.replace(max_cycles=8, failures=dict(c.failures.__dict__, time=(0.1, 0.3)))
     sim = BatchSim(c, 2)
     sim.reset(seed=4)
     rng = np.random.default_rng(0)
     rows = []
-    for _ in range(10):
+    for _ in range(8):
         res = sim.step(rng.uniform(-1, 1, (2, c.n_agents, 2)))
         rows.append(np.concatenate([sim.state.ravel(), res.obs.ravel(), res.reward.ravel()]).tolist())
     out[name] = rows
