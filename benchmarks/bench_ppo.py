@@ -99,11 +99,16 @@ def make_supersuit(par_env_fn: Callable[[], Any], B: int) -> Any:
 
 def run_ppo(venv: Any, timesteps: int, ppo_kwargs: dict[str, Any], seed: int) -> dict[str, float]:
     """Train PPO for ``timesteps`` slot-steps; wall time, env time and throughput."""
+    # One untimed reset and step first: a compiled core loads its kernels from numba's cache on
+    # first use in a process (a one-off second or so), which is not the environment's per-step cost.
+    import numpy as np
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecMonitor
 
+    venv.reset()
+    venv.step(np.zeros((venv.num_envs,) + venv.action_space.shape, dtype=np.float32))
     timed = _timer_class()(venv)
     env = VecMonitor(timed)
     set_random_seed(seed)  # not PPO(seed=…): it calls env.seed(), which SuperSuit 3.11 lacks
