@@ -80,14 +80,9 @@ def make_adapter(B: int, quick: bool) -> Any:
 
 def mpe2_simple_spread() -> tuple[Any, str] | None:
     """mpe2's simple_spread module and its name (v4 from mpe2 1.2 on, v3 before), or None."""
-    import importlib
+    from bench_step import mpe2_module  # the script's own folder is on sys.path
 
-    for name in ("simple_spread_v4", "simple_spread_v3"):
-        try:
-            return importlib.import_module(f"mpe2.{name}"), name
-        except ImportError:
-            continue
-    return None
+    return mpe2_module()
 
 
 def make_supersuit(par_env_fn: Callable[[], Any], B: int) -> Any:

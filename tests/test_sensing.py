@@ -127,20 +127,26 @@ def test_robot_exactly_at_target_is_finite():
     assert np.all(np.isfinite(m.psi_minus)) and not m.has_neighbour[0, 1]
 
 
-@given(arrays(np.float64, (3, 7), elements=st.sampled_from(np.linspace(-np.pi, np.pi, 9)[:-1].tolist()
-                                                              + [np.pi, 0.1234, -2.5])),
-       arrays(np.bool_, (3, 7)))
-def test_sort_matches_brute_force_even_with_ties(phi, in_rng):
+def _check_separation(phi: np.ndarray, in_rng: np.ndarray):
+    """separation_angles against brute_force; the named neighbours are others in range and the
+    next-neighbour realises ψ⁻. Returns (sep, ψ⁺ reference, the (b, i) with a neighbour, P_i)."""
     sep = separation_angles(phi, in_rng)
     pm, pp, has = brute_force(phi, in_rng)
     np.testing.assert_allclose(sep.psi_minus, pm, atol=1e-12)
     np.testing.assert_allclose(sep.psi_plus, pp, atol=1e-12)
     np.testing.assert_array_equal(sep.has_neighbour, has)
-    # the named neighbours realise the gaps
     b, i = np.nonzero(has)
     j, k = sep.next_idx[b, i], sep.prev_idx[b, i]
     assert np.all(j != i) and np.all(k != i) and in_rng[b, j].all() and in_rng[b, k].all()
     np.testing.assert_allclose(angle_mod_2pi(phi[b, j] - phi[b, i]), pm[b, i], atol=1e-12)
+    return sep, pp, b, i, k
+
+
+@given(arrays(np.float64, (3, 7), elements=st.sampled_from(np.linspace(-np.pi, np.pi, 9)[:-1].tolist()
+                                                              + [np.pi, 0.1234, -2.5])),
+       arrays(np.bool_, (3, 7)))
+def test_sort_matches_brute_force_even_with_ties(phi, in_rng):
+    _check_separation(phi, in_rng)
 
 
 @given(arrays(np.float64, (4, 6, 2), elements=st.floats(-8, 8)))
@@ -365,15 +371,7 @@ def test_ties_at_scale_match_brute_force(rng):
        arrays(np.bool_, (2, 40)))
 def test_merge_sort_path_matches_brute_force_with_ties(phi, in_rng):
     """More than 32 robots in range take the merge sort; ties must still resolve as the definition says."""
-    sep = separation_angles(phi, in_rng)
-    pm, pp, has = brute_force(phi, in_rng)
-    np.testing.assert_allclose(sep.psi_minus, pm, atol=1e-12)
-    np.testing.assert_allclose(sep.psi_plus, pp, atol=1e-12)
-    np.testing.assert_array_equal(sep.has_neighbour, has)
-    b, i = np.nonzero(has)
-    j, k = sep.next_idx[b, i], sep.prev_idx[b, i]
-    assert np.all(j != i) and np.all(k != i) and in_rng[b, j].all() and in_rng[b, k].all()
-    np.testing.assert_allclose(angle_mod_2pi(phi[b, j] - phi[b, i]), pm[b, i], atol=1e-12)
+    sep, pp, b, i, k = _check_separation(phi, in_rng)
     several = np.array([len(set(angle_mod_2pi(phi[bb, in_rng[bb]]))) >= 2 for bb in b], bool)
     np.testing.assert_allclose(angle_mod_2pi(phi[b, i] - phi[b, k])[several], pp[b, i][several], atol=1e-12)
 
