@@ -251,15 +251,28 @@ def _gamma(x: float, gamma0: float) -> float:
     return 0.0 if x >= 0.0 else -gamma0
 
 
-def sat_delta(x: np.ndarray, delta: float) -> np.ndarray:
-    """Sat_δ of eq. (8): x where |x| ≥ δ, +δ on [0, δ), −δ on (−δ, 0). Keeps |x| ≥ δ (not a clip)."""
+@kernel
+def _elementwise_kernel(x: np.ndarray, param: float, sat: bool, out: np.ndarray) -> None:
+    for i in prange(x.size):
+        out[i] = _sat_delta(x[i], param) if sat else _gamma(x[i], param)
+
+
+def _elementwise(x: np.ndarray, param: float, sat: bool) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
-    return np.where(np.abs(x) >= delta, x, np.where(x >= 0.0, delta, -delta))
+    out = np.empty(x.shape)
+    _elementwise_kernel(np.ascontiguousarray(x).reshape(-1), float(param), sat, out.reshape(-1))
+    return out
+
+
+def sat_delta(x: np.ndarray, delta: float) -> np.ndarray:
+    """Sat_δ of eq. (8): x where |x| ≥ δ, +δ on [0, δ), −δ on (−δ, 0). Keeps |x| ≥ δ (not a clip).
+    Elementwise ``_sat_delta``, the function the law itself uses."""
+    return _elementwise(x, delta, True)
 
 
 def gamma(x: np.ndarray, gamma0: float) -> np.ndarray:
-    """Γ of law (4): 0 for x ≥ 0, −γ0 for x < 0."""
-    return np.where(np.asarray(x) >= 0.0, 0.0, -gamma0)
+    """Γ of law (4): 0 for x ≥ 0, −γ0 for x < 0. Elementwise ``_gamma``, as the law uses it."""
+    return _elementwise(x, gamma0, False)
 
 
 # The law's constants, packed for the kernels: P_R, P_GAMMA0, … index the parameter vector.
