@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from enclosing_env.policies.estimator import Estimator
 from enclosing_env.policies.safety_filter import SafetyFilter
 from enclosing_env.reporting import markdown_table, write_rows_csv
 from enclosing_env.robustness import ROW_KEYS, Condition, conditions, headline, plot, run_study
@@ -48,12 +50,17 @@ HEADLINE_TABLE = (
 
 
 def entries(models: list[str], seed: int, bare: bool, filtered: bool,
-            filter_only: bool = False) -> list[tuple[str, Any, Any]]:
+            filter_only: bool = False, estimator: dict[str, Any] | None = None) -> list[tuple[str, Any, Any]]:
     out = []
     for m in models:
         name = Path(m).name if Path(m).name != "best" else Path(m).parent.name
         ctrl = load_controller(m)
         check_held_out(ctrl.run_meta, seed)
+        if estimator is not None:  # the controller behind an onboard estimator with these parameters
+            est = Estimator(ctrl, ctrl.train_config, **estimator)
+            est.train_config = est.config  # type: ignore[attr-defined]
+            out.append((f"{name} + estimator {json.dumps(estimator, separators=(',', ':'))}", est))
+            continue
         if filter_only and not isinstance(ctrl, SafetyFilter):
             out.append((f"{name} + filter", _filtered(ctrl)))
             continue
@@ -76,7 +83,7 @@ def _base(own: Any, n: int) -> Any:
 
 
 def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator)
     conds = conditions(noise=(0.03, 0.1), dropout=(), speeds=(0.3,), kinds=("constant", "random_walk"), actuator=0.0)
     conds = [c for c in conds if c.name != "stall 1"] + [STALL_DETECT]
     if args.only_ideal:
@@ -92,7 +99,7 @@ def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator)
     conds = conditions(noise=args.noise, dropout=(), speeds=args.speeds, kinds=("constant", "random_walk"),
                        actuator=0.0)
     conds = [c for c in conds if c.family != "failure"]
@@ -126,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filter-only", action="store_true",
                    help="evaluate an unfiltered model only with the default filter")
     p.add_argument("--only-ideal", action="store_true", help="headline: the ideal world only")
+    p.add_argument("--estimator", type=json.loads, default=None, metavar="JSON",
+                   help='evaluate each model behind policies.estimator.Estimator with these parameters '
+                        '(e.g. \'{"accel": 0.5}\'), instead of as its run directory says')
     p.add_argument("--noise", type=float, nargs="*", default=[0.003, 0.01, 0.03, 0.1], help="sweep: noise σ")
     p.add_argument("--speeds", type=float, nargs="*", default=[0.1, 0.3, 1.0], help="sweep: target speeds (m/s)")
     p.add_argument("--merge", default=None, help="sweep: a robustness.csv whose rows (other policies) join the table")

@@ -323,7 +323,9 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
     on (config, seed, k) — never on the policy or the batch size — so two policies evaluated with
     the same config and seed face exactly the same starts, and the rows do not depend on
     ``batch_size`` (for a policy that acts on each observation independently). The policy's
-    actions are physical (v, ω) whatever ``config.action_mode``.
+    actions are physical (v, ω) whatever ``config.action_mode``. A stateful policy (one with a
+    ``reset()`` method, such as ``policies.estimator.Estimator``) is reset after every batch's
+    reset, before its first action.
     ``near_distance``: the near-collision distance (m); ``final_window``: the length (s) of the final
     window (success, steady errors); ``record_spacing``: keep e_ψ every ``spacing_stride`` steps.
     ``split``: the stream family of the starts and world-model draws (``core.streams``): "test"
@@ -348,6 +350,9 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
         raise ValueError(f"policy {safe_repr(policy)} has no act(obs) method")
     if observer is not None and not callable(observer):
         raise ValueError(f"observer={safe_repr(observer)} is invalid: must be callable(k, sim, obs, result)")
+    reset_policy = getattr(policy, "reset", None)
+    if reset_policy is not None and not callable(reset_policy):
+        raise ValueError(f"policy {safe_repr(policy)} has a reset attribute that is not callable")
     N, dt = config.n_steps, config.dt
     stride = spacing_stride if record_spacing else None
     ids_all = np.arange(first_episode, first_episode + episodes)
@@ -362,6 +367,8 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
             B = len(ids)
             sim = sims.get(B) or sims.setdefault(B, BatchSim(config, B, split=split))
             obs = sim.reset(seed=seed, episodes=ids)
+            if reset_policy is not None:
+                reset_policy()  # a stateful controller (an estimator) starts its episodes afresh
             acc = MetricAccumulator(B, config.n_agents, N, dt, near_distance, final_window, stride, config.tol)
             m = sim.measurements
             acc.update(0, sim.team, m.in_d0, m.in_range, sim.state[..., :2], alive=sim.alive)

@@ -70,7 +70,9 @@ class SB3Policy:
     def load(cls, run_dir: str | Path, model_file: str = "model.zip", deterministic: bool = True,
              device: str = "cpu") -> SB3Policy:
         """Load ``model.zip``, ``vecnormalize.pkl`` and ``config.json`` from a run directory (or its
-        ``best/``, whose ``config.json`` is the run's, one level up). ``ValueError`` if it is not one."""
+        ``best/``, whose ``config.json`` is the run's, one level up). A config.json with
+        ``"weights_from": DIR`` (relative to it) takes the network and normalisation from DIR: a
+        controller that wraps another run's policy differently. ``ValueError`` if it is not one."""
         import pickle
 
         from stable_baselines3.common.base_class import BaseAlgorithm
@@ -80,15 +82,19 @@ class SB3Policy:
         config_file = run_dir / "config.json"
         if not config_file.is_file() and (run_dir.parent / "config.json").is_file():
             config_file = run_dir.parent / "config.json"  # best/ holds the model, the run the config
-        for path in (config_file, run_dir / model_file):
-            if not path.is_file():
-                raise ValueError(f"{what}: it has no {path.name}")
+        if not config_file.is_file():
+            raise ValueError(f"{what}: it has no config.json")
         try:
             meta = json.loads(config_file.read_text())
             env = meta["env"]
             algo = _algorithm_class(meta.get("algo", "PPO"))
+            weights = meta.get("weights_from")  # a controller that reuses another run's network
+            if weights is not None:
+                run_dir = (config_file.parent / str(weights)).resolve()
         except (OSError, ValueError, KeyError, TypeError) as err:
             raise ValueError(f"{what}: unreadable config.json ({err})") from None
+        if not (run_dir / model_file).is_file():
+            raise ValueError(f"{what}: {run_dir} has no {model_file}")
         if not issubclass(algo, BaseAlgorithm):
             raise ValueError(f"{what}: {algo} is not an SB3 algorithm")
         try:
@@ -122,25 +128,33 @@ class SB3Policy:
 def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
     """The controller a run directory describes: its ``SB3Policy``, wrapped in the safety filter
     (``policies.safety_filter.SafetyFilter``) when its config.json has a ``"safety_filter"``
-    object (the filter's parameters; ``{}`` for the defaults). Either way the result has
-    ``train_config`` (the configuration to evaluate it in: the filter's adds the nearest-robot
-    group) and ``run_meta``. ``ValueError`` if it is not a trained model or the parameters are bad."""
+    object (the filter's parameters; ``{}`` for the defaults), and that in the onboard estimator
+    (``policies.estimator.Estimator``, outermost) when it has an ``"estimator"`` object (the
+    estimator's parameters). Either way the result has ``train_config`` (the configuration to
+    evaluate it in: the filter's adds the nearest-robot group) and ``run_meta``. ``ValueError`` if
+    it is not a trained model or the parameters are bad."""
+    from ..policies.estimator import Estimator
     from ..policies.safety_filter import SafetyFilter
 
     pol = SB3Policy.load(run_dir, deterministic=deterministic)
-    params = pol.run_meta.get("safety_filter")  # type: ignore[attr-defined]
-    if params is None:
-        return pol
-    if not isinstance(params, dict):
-        raise ValueError(f"{str(run_dir)!r}: safety_filter={params!r} in config.json must be an object of "
-                         "the filter's parameters")
-    try:
-        wrapped = SafetyFilter(pol, pol.train_config, **params)  # type: ignore[attr-defined]
-    except TypeError as err:
-        raise ValueError(f"{str(run_dir)!r}: safety_filter={params!r} in config.json is invalid ({err})") from None
-    wrapped.train_config = wrapped.config  # type: ignore[attr-defined]
-    wrapped.run_meta = pol.run_meta  # type: ignore[attr-defined]
-    return wrapped
+    meta = pol.run_meta  # type: ignore[attr-defined]
+    ctrl: Any = pol
+    for key, build in (("safety_filter", lambda inner, p: SafetyFilter(inner, inner.train_config, **p)),
+                       ("estimator", lambda inner, p: Estimator(inner, inner.train_config, **p))):
+        params = meta.get(key)
+        if params is None:
+            continue
+        if not isinstance(params, dict):
+            raise ValueError(f"{str(run_dir)!r}: {key}={params!r} in config.json must be an object of "
+                             "its parameters")
+        try:
+            wrapped = build(ctrl, params)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{str(run_dir)!r}: {key}={params!r} in config.json is invalid ({err})") from None
+        wrapped.train_config = wrapped.config  # type: ignore[attr-defined]
+        wrapped.run_meta = meta  # type: ignore[attr-defined]
+        ctrl = wrapped
+    return ctrl
 
 
 def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> None:

@@ -1,0 +1,266 @@
+"""An onboard estimator in front of any controller: a Kalman filter on the target, a smoother on
+the neighbour gaps, and (optionally) compensation of the target's motion.
+
+``Estimator(inner, config)`` is a *stateful* controller: each robot keeps, from its own readings
+and its own commands only (nothing global, nothing from another robot):
+
+* **its pose by dead reckoning** (x, y, θ) in an odometry frame fixed at its pose when the episode
+  started, moved by the exact arc (eq. (1)) of the action it applied (saturated to (v̄, ω̄));
+* **the target's position and velocity** in that frame: a linear Kalman filter with a
+  constant-velocity model (white acceleration of spectral density ``accel`` m²/s³). Each fresh
+  reading (d̃_i0, α̃_i0) is turned into a point of the odometry frame, with the reading's
+  covariance rotated from polar form (σ_d radially, d·σ_α across), ``sigma_d`` and ``sigma_alpha``
+  being the noise levels the filter *assumes* (design parameters, not the world's σ, which a robot
+  does not know). A stale reading (``age`` > 0 under dropout) is not used twice (without the
+  ``"age"`` group a repeated reading counts as a new one);
+* **the two neighbour gaps ψ⁻, ψ⁺**, exponentially smoothed with gain ``psi_gain`` per control
+  step, restarted from the reading when it jumps by more than ``psi_jump`` rad (a neighbour changed,
+  appeared or vanished) or when the robot had no neighbour.
+
+The inner controller sees the observation rebuilt from the estimates: d_i0 and α_i0 from the
+filtered target, ψ± smoothed, the flags and every learner feature recomputed from those
+(``core.observation.rl_features``, the same function the environment uses), and, with the
+``"rates"`` group, ḋ_i0 and α̇_i0 from the filter's relative velocity instead of differenced noisy
+readings. With a static target and exact readings the filter reproduces the readings (to float32
+rounding: the observation's own precision), so only the gap smoothing changes what the inner
+controller sees.
+
+**Target-motion compensation** (``compensate=True``, the default). For a target moving at v_T the
+robot's motion relative to the target, ṗ = v·e(θ) − v_T, is that of a *virtual* unicycle with
+heading θ' = angle(e(θ) − v_T/v) and speed v' = v·|e(θ) − v_T/v|. The inner controller is shown the
+bearings relative to θ' (the world as if the target stood still) and its action (v', ω') is read
+as the virtual robot's: the real command turns the heading, within one step, to the direction of
+v̂_T + v'·e(θ' + ω'·dt) and sets the speed to its length (signed as v'). With v̂_T = 0 this is the
+inner action itself. Off with ``compensate=False``.
+
+The estimator reads and returns the inner controller's own observation layout (``self.config``
+is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
+
+**State and episodes.** The state is sized on the first ``act`` and kept between calls: call
+``reset()`` when an episode starts (``evaluation.evaluate`` and everything built on it do).
+A batch of a different size starts a fresh state, so does a robot whose reading is the first of
+its episode. ``act`` accepts any leading shape with the same number of robots as the state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.config import EnclosingConfig
+from ..core.dynamics import unicycle_step, wrap_angle
+from ..core.observation import RL_FIELDS, layout_for, rl_features
+from ._common import check_param
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """The estimator's design parameters (module docstring). Defaults: chosen on validation starts
+    (README's learned-policy section, ``baselines/evaluate_robust.py estimator-sweep``)."""
+
+    sigma_d: float = 0.1          # assumed σ of the range reading (m)
+    sigma_alpha: float = 0.1      # assumed σ of the bearing reading (rad)
+    accel: float = 1e-4           # spectral density of the target's acceleration (m²/s³)
+    psi_gain: float = 0.3         # smoothing gain of ψ± per control step, in (0, 1]
+    psi_jump: float = 0.5         # a gap reading this far (rad) from the estimate restarts it
+    compensate: bool = True       # present the world in the target's frame (module docstring)
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_d", "sigma_alpha", "accel"):
+            object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
+        object.__setattr__(self, "psi_gain", check_param("psi_gain", self.psi_gain, low=0.0, high=1.0,
+                                                         low_open=True))
+        object.__setattr__(self, "psi_jump", check_param("psi_jump", self.psi_jump, low=0.0, low_open=True))
+        if not isinstance(self.compensate, (bool, np.bool_)):
+            raise ValueError(f"compensate={self.compensate!r} is invalid: must be True or False")
+
+
+#: A range below which the bearing's covariance is floored (m): d·σ_α vanishes at the target.
+_D_FLOOR = 0.05
+#: The initial standard deviation of the target's velocity (m/s): a moving target is not known.
+_V0_STD = 1.0
+#: Every bearing of the observation, with the flag that says it is measured.
+_BEARINGS = (("alpha_target", "target_sensed"), ("relay_bearing", "relay_flag"),
+             ("nearest_bearing", "nearest_flag"), ("ahead_bearing", "has_neighbour"),
+             ("behind_bearing", "has_neighbour"))
+
+
+class Estimator:
+    """``inner`` (any controller reading ``config``'s observations) behind the estimator of the
+    module docstring. ``params`` (an ``EstimatorParams`` or its fields as keywords)."""
+
+    def __init__(self, inner: Any, config: EnclosingConfig, params: EstimatorParams | None = None,
+                 **kwargs: Any) -> None:
+        if not callable(getattr(inner, "act", None)):
+            raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
+        if not isinstance(config, EnclosingConfig):
+            raise ValueError(f"config={config!r} is invalid: must be an EnclosingConfig")
+        if params is not None and kwargs:
+            raise ValueError("give the estimator's parameters either as params= or as keywords, not both")
+        try:
+            self.params = params if params is not None else EstimatorParams(**kwargs)
+        except TypeError as err:
+            raise ValueError(f"estimator parameters {kwargs!r} are invalid ({err})") from None
+        if not isinstance(self.params, EstimatorParams):
+            raise ValueError(f"params={params!r} is invalid: must be an EstimatorParams")
+        self.inner, self.config = inner, config
+        self._layout = lay = layout_for(config)
+        self._dim = lay.dim
+        self._bound = np.array([config.v_max, config.omega_max])
+        self._rl = lay["y_e_norm"] if "y_e_norm" in lay.fields else None
+        self._bearings = [(lay[f], lay[flag]) for f, flag in _BEARINGS if f in lay.fields]
+        self._nn = (lay["nn_sin_bearing"], lay["nn_cos_bearing"]) if "nn_sin_bearing" in lay.fields else None
+        self._n: int | None = None
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget every robot's estimates: the next ``act`` starts a new episode."""
+        self._n = None
+
+    def _start(self, M: int) -> None:
+        self._n = M
+        self.pose = np.zeros((M, 3))
+        self.x = np.zeros((M, 4))            # target (x, y, vx, vy) in the odometry frame
+        self.P = np.zeros((M, 4, 4))
+        self.tracked = np.zeros(M, dtype=bool)
+        self.psi = np.zeros((M, 2))
+        self.psi_on = np.zeros(M, dtype=bool)
+        self.applied = np.zeros((M, 2))       # the physical action of the previous step
+
+    def target_velocity(self) -> np.ndarray:
+        """The estimated target velocity (M, 2), in each robot's odometry frame."""
+        return self.x[:, 2:].copy()
+
+    # ----------------------------------------------------------------- filter
+    def _predict(self, dt: float) -> None:
+        self.pose = unicycle_step(self.pose, self.applied, dt)
+        q = self.params.accel
+        self.x[:, :2] += dt * self.x[:, 2:]
+        P = self.P
+        # F P Fᵀ for F = [[I, dt·I], [0, I]], then the white-acceleration Q
+        P[:, :2, :] += dt * P[:, 2:, :]
+        P[:, :, :2] += dt * P[:, :, 2:]
+        for i in range(2):
+            P[:, i, i] += q * dt ** 3 / 3.0
+            P[:, i, i + 2] += q * dt ** 2 / 2.0
+            P[:, i + 2, i] += q * dt ** 2 / 2.0
+            P[:, i + 2, i + 2] += q * dt
+
+    def _update(self, fresh: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> None:
+        prm = self.params
+        beta = self.pose[:, 2] + alpha
+        cb, sb = np.cos(beta), np.sin(beta)
+        z = self.pose[:, :2] + d[:, None] * np.stack([cb, sb], axis=-1)
+        var_r, var_t = prm.sigma_d ** 2, (np.maximum(d, _D_FLOOR) * prm.sigma_alpha) ** 2
+        Rm = np.empty((len(d), 2, 2))
+        Rm[:, 0, 0] = var_r * cb ** 2 + var_t * sb ** 2
+        Rm[:, 1, 1] = var_r * sb ** 2 + var_t * cb ** 2
+        Rm[:, 0, 1] = Rm[:, 1, 0] = (var_r - var_t) * cb * sb
+        first = fresh & ~self.tracked
+        if first.any():
+            self.x[first] = np.concatenate([z[first], np.zeros((int(first.sum()), 2))], axis=1)
+            P0 = np.zeros((int(first.sum()), 4, 4))
+            P0[:, :2, :2] = Rm[first]
+            P0[:, 2, 2] = P0[:, 3, 3] = _V0_STD ** 2
+            self.P[first] = P0
+            self.tracked |= first
+        upd = fresh & ~first
+        if upd.any():
+            x, P = self.x[upd], self.P[upd]
+            S = P[:, :2, :2] + Rm[upd]
+            det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+            Si = np.stack([np.stack([S[:, 1, 1], -S[:, 0, 1]], -1), np.stack([-S[:, 1, 0], S[:, 0, 0]], -1)], -2)
+            Si /= det[:, None, None]
+            K = P[:, :, :2] @ Si                                   # (m, 4, 2)
+            x = x + np.einsum("kij,kj->ki", K, z[upd] - x[:, :2])
+            P = P - K @ P[:, :2, :]
+            self.x[upd], self.P[upd] = x, 0.5 * (P + np.swapaxes(P, 1, 2))
+
+    def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray) -> np.ndarray:
+        """ψ± (M, 2), exponentially smoothed; restarted from the reading after a jump."""
+        prm = self.params
+        restart = has & (~self.psi_on | (np.abs(gaps - self.psi).max(axis=1) > prm.psi_jump))
+        smoothed = self.psi + prm.psi_gain * (gaps - self.psi)
+        self.psi = np.where(restart[:, None], gaps, np.where(has[:, None], smoothed, self.psi))
+        self.psi_on = has
+        return np.where(has[:, None], self.psi, gaps)
+
+    # ----------------------------------------------------------------- act
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if obs.ndim < 1 or obs.shape[-1] != self._dim:
+            raise ValueError(f"observations have shape {obs.shape}, expected (..., {self._dim}) "
+                             "(the inner controller's layout)")
+        lead = obs.shape[:-1]
+        o = obs.reshape(-1, self._dim).astype(np.float64)
+        M = o.shape[0]
+        if self._n != M:
+            self._start(M)
+        else:
+            self._predict(self.config.dt)
+        lay, cfg = self._layout, self.config
+        sensed = o[:, lay["target_sensed"]] > 0.5
+        fresh = sensed & ((o[:, lay["age"]] == 0) if "age" in lay.fields else True)
+        self._update(fresh, o[:, lay["d_target"]], o[:, lay["alpha_target"]])
+        ok = sensed & self.tracked
+        rel = self.x[:, :2] - self.pose[:, :2]
+        d_hat = np.hypot(rel[:, 0], rel[:, 1])
+        th = self.pose[:, 2]
+        alpha_hat = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - th)
+        v_prev = self.applied[:, 0]
+        # the virtual heading: the direction of the motion relative to the target
+        vt = self.x[:, 2:] if self.params.compensate else np.zeros((M, 2))
+        ux = np.cos(th) - np.divide(vt[:, 0], v_prev, out=np.zeros(M), where=v_prev != 0.0)
+        uy = np.sin(th) - np.divide(vt[:, 1], v_prev, out=np.zeros(M), where=v_prev != 0.0)
+        moving = ok & (np.abs(v_prev) > 2.0 * np.hypot(vt[:, 0], vt[:, 1]))
+        th_v = np.where(moving, np.arctan2(uy, ux), th)
+        turn = wrap_angle(th - th_v)  # bearings from θ' = bearings from θ + (θ − θ')
+        out = o.copy()
+        out[:, lay["d_target"]] = np.where(ok, d_hat, o[:, lay["d_target"]])
+        out[:, lay["alpha_target"]] = np.where(ok, alpha_hat, o[:, lay["alpha_target"]])
+        for j, flag in self._bearings:
+            out[:, j] = np.where(moving & (o[:, flag] > 0.5), wrap_angle(out[:, j] + turn), out[:, j])
+        if self._nn is not None:  # rl_nn's sin/cos of the nearest bearing, turned likewise
+            s_, c_ = o[:, self._nn[0]], o[:, self._nn[1]]
+            ct, st = np.cos(turn), np.sin(turn)
+            out[:, self._nn[0]] = np.where(moving, s_ * ct + c_ * st, s_)
+            out[:, self._nn[1]] = np.where(moving, c_ * ct - s_ * st, c_)
+        dd = out[:, lay["d_target"]]
+        out[:, lay["in_range"]] = np.where(ok, ((dd >= cfg.r0) & (dd <= 2.0 * cfg.R)).astype(float),
+                                           o[:, lay["in_range"]])
+        gaps = self._smooth_gaps(o[:, lay["has_neighbour"]] > 0.5, o[:, [lay["psi_minus"], lay["psi_plus"]]])
+        out[:, lay["psi_minus"]], out[:, lay["psi_plus"]] = gaps[:, 0], gaps[:, 1]
+        if self._rl is not None:
+            out[:, self._rl:self._rl + len(RL_FIELDS)] = rl_features(out[:, :10], cfg.R)
+        if "d_target_rate" in lay.fields:
+            # ṗ_rel = v·e(θ) − v_T; ḋ = r̂·(−ṗ_rel) seen from the robot, α̇ = (r × −ṗ_rel)/d² − θ̇'
+            wx, wy = vt[:, 0] - v_prev * np.cos(th), vt[:, 1] - v_prev * np.sin(th)
+            dsafe = np.maximum(d_hat, _D_FLOOR)
+            out[:, lay["d_target_rate"]] = np.where(ok, (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe, 0.0)
+            out[:, lay["alpha_target_rate"]] = np.where(
+                ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
+        a = np.asarray(self.inner.act(out.astype(obs.dtype if obs.dtype.kind == "f" else np.float32)),
+                       dtype=np.float64).reshape(M, 2)
+        phys = self._real(a, th, th_v, vt, moving)
+        self.applied = np.clip(phys, -self._bound, self._bound)
+        return phys.reshape(lead + (2,))
+
+    def _real(self, a: np.ndarray, th: np.ndarray, th_v: np.ndarray, vt: np.ndarray,
+              moving: np.ndarray) -> np.ndarray:
+        """The real (v, ω) that realises the virtual action ``a`` (module docstring)."""
+        if not self.params.compensate:
+            return a
+        dt = self.config.dt
+        v_v, w_v = a[:, 0], a[:, 1]
+        th_next = th_v + w_v * dt
+        wx = vt[:, 0] + v_v * np.cos(th_next)
+        wy = vt[:, 1] + v_v * np.sin(th_next)
+        sign = np.where(v_v < 0.0, -1.0, 1.0)
+        heading = np.arctan2(sign * wy, sign * wx)
+        real = np.stack([sign * np.hypot(wx, wy), wrap_angle(heading - th) / dt], axis=-1)
+        return np.where(moving[:, None], real, a)
+
+    def describe(self) -> dict[str, Any]:
+        return asdict(self.params)

@@ -1,0 +1,167 @@
+"""The onboard estimator: a Kalman filter on the target, smoothed gaps, target-motion compensation."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.core.observation import layout_for
+from enclosing_env.core.sim import BatchSim
+from enclosing_env.evaluation import evaluate
+from enclosing_env.policies.estimator import Estimator, EstimatorParams
+from enclosing_env.policies.registry import make_policy
+
+pytestmark = pytest.mark.filterwarnings("ignore::enclosing_env.policies.hybrid.GainBoundWarning")
+
+CFG = EnclosingConfig(dt=0.1, obs_mode="rl", obs_extras=("rates", "age"), init="in_range", max_time=30.0)
+
+
+class Recorder:
+    """The hybrid law, keeping what it was shown."""
+
+    def __init__(self, config):
+        self.inner = make_policy("hybrid", config)
+        self.seen = []
+
+    def act(self, obs):
+        self.seen.append(np.array(obs, np.float64))
+        return self.inner.act(obs)
+
+
+def _roll(config, est, steps, B=4, seed=3):
+    sim = BatchSim(config, B, split="validation")
+    obs = sim.reset(seed=seed)
+    est.reset()
+    truth, raw = [], []
+    for _ in range(steps):
+        raw.append(np.array(obs, np.float64))
+        truth.append(sim.measurements)
+        obs = sim.step(est.act(obs)).obs
+    return sim, truth, raw
+
+
+@pytest.mark.parametrize("compensate, atol", [(False, 2e-5), (True, 2e-4)])
+def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
+    rec = Recorder(CFG)
+    est = Estimator(rec, CFG, psi_gain=1.0, compensate=compensate)
+    _, _, raw = _roll(CFG, est, 60)
+    lay = layout_for(CFG)
+    keep = [i for i, f in enumerate(lay.fields) if f not in ("d_target_rate", "alpha_target_rate")]
+    for shown, o in zip(rec.seen, raw):
+        # a static target seen exactly: the filter's d, α are the readings (float32 rounding); with
+        # compensation the velocity that rounding suggests (~1e-5 m/s) turns the bearings by ~v̂/v
+        np.testing.assert_allclose(shown.reshape(o.shape)[..., keep], o[..., keep], atol=atol)
+
+
+def test_noisy_range_and_bearing_are_filtered():
+    cfg = CFG.replace(sensor_noise={"d": 0.05, "alpha": 0.05, "psi": 0.0})
+    rec = Recorder(cfg)
+    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0)
+    _, truth, raw = _roll(cfg, est, 250, B=8)
+    lay = layout_for(cfg)
+    seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
+    err_f = np.concatenate([(seen[k][..., lay["d_target"]] - truth[k].d).ravel() for k in range(150, 250)])
+    err_r = np.concatenate([(raw[k][..., lay["d_target"]] - truth[k].d).ravel() for k in range(150, 250)])
+    assert 0.04 < err_r.std() < 0.06
+    assert err_f.std() < 0.4 * err_r.std()
+    a_f = np.concatenate([np.angle(np.exp(1j * (seen[k][..., lay["alpha_target"]] - truth[k].alpha))).ravel()
+                          for k in range(150, 250)])
+    assert a_f.std() < 0.4 * 0.05
+
+
+def test_a_constant_target_velocity_is_estimated():
+    cfg = CFG.replace(target_motion={"kind": "constant", "speed": 0.3})
+    est = Estimator(Recorder(cfg), cfg)
+    _roll(cfg, est, 200)
+    speed = np.hypot(*est.target_velocity().T)  # in each robot's odometry frame: the speed is frame-free
+    np.testing.assert_allclose(speed, 0.3, atol=0.01)
+
+
+def test_compensation_makes_a_constant_target_look_static():
+    cfg = CFG.replace(target_motion={"kind": "constant", "speed": 0.3}, max_time=40.0)
+    ctrl = make_policy("hybrid", cfg)
+    bare = evaluate(ctrl, cfg, 8, seed=1, split="validation")
+    comp = evaluate(Estimator(ctrl, cfg), cfg, 8, seed=1, split="validation")
+    # the law alone settles about 0.5 m off; behind the estimator most episodes settle within 2 cm
+    assert np.median(bare.columns["steady_y_error"]) > 0.3
+    assert np.median(comp.columns["steady_y_error"]) < 0.02
+
+
+def test_without_target_velocity_the_virtual_action_is_the_action():
+    est = Estimator(Recorder(CFG), CFG)
+    a = np.array([[2.0, -0.7], [-1.0, 0.3]])
+    th = np.array([0.4, -2.0])
+    out = est._real(a, th, th, np.zeros((2, 2)), np.array([True, True]))
+    np.testing.assert_allclose(out, a, atol=1e-12)
+
+
+def test_the_real_command_heads_along_the_target_velocity_plus_the_virtual_one():
+    est = Estimator(Recorder(CFG), CFG)
+    vt = np.array([[0.3, 0.0]])
+    a = np.array([[2.0, 1.0]])
+    th = np.array([0.5])
+    v, w = est._real(a, th, th, vt, np.array([True]))[0]
+    want = vt[0] + 2.0 * np.array([np.cos(0.5 + 0.1), np.sin(0.5 + 0.1)])
+    assert v == pytest.approx(np.hypot(*want))
+    assert 0.5 + w * 0.1 == pytest.approx(np.arctan2(want[1], want[0]))
+
+
+def test_reset_restarts_and_evaluate_resets_every_batch():
+    class Counting(Estimator):
+        resets = 0
+
+        def reset(self):
+            type(self).resets += 1
+            super().reset()
+
+    est = Counting(make_policy("hybrid", CFG), CFG)
+    cfg = CFG.replace(max_time=2.0)
+    rows = evaluate(est, cfg, 6, seed=0, batch_size=2, split="validation").columns
+    assert Counting.resets == 3
+    again = evaluate(est, cfg, 6, seed=0, batch_size=2, split="validation").columns
+    for k in ("convergence_time", "final_spacing_error", "min_distance"):  # state never leaks across runs
+        np.testing.assert_array_equal(rows[k], again[k])
+
+
+def test_bad_input_names_the_value():
+    pol = make_policy("hybrid", CFG)
+    with pytest.raises(ValueError, match="accel"):
+        Estimator(pol, CFG, accel=-1.0)
+    with pytest.raises(ValueError, match="psi_gain"):
+        Estimator(pol, CFG, psi_gain=0.0)
+    with pytest.raises(ValueError, match="compensate"):
+        Estimator(pol, CFG, compensate="yes")
+    with pytest.raises(ValueError, match="bogus"):
+        Estimator(pol, CFG, bogus=1.0)
+    with pytest.raises(ValueError, match="either"):
+        Estimator(pol, CFG, EstimatorParams(), accel=1.0)
+    with pytest.raises(ValueError, match="act"):
+        Estimator(object(), CFG)
+    est = Estimator(pol, CFG)
+    with pytest.raises(ValueError, match=r"\(3, 5\)"):
+        est.act(np.zeros((3, 5)))
+
+
+def test_load_controller_applies_the_estimator_of_config_json(tmp_path):
+    from enclosing_env.policies.safety_filter import SafetyFilter
+    from enclosing_env.training.sb3 import load_controller
+
+    src = Path(__file__).resolve().parents[1] / "baselines" / "models" / "ppo_world"
+    run = tmp_path / "run"
+    shutil.copytree(src, run)
+    meta = json.loads((run / "config.json").read_text())
+    meta["estimator"] = {"accel": 0.05}
+    (run / "config.json").write_text(json.dumps(meta))
+    ctrl = load_controller(run)
+    assert isinstance(ctrl, Estimator) and isinstance(ctrl.inner, SafetyFilter)
+    assert ctrl.params.accel == 0.05 and ctrl.train_config == ctrl.inner.config
+    sim = BatchSim(ctrl.train_config.replace(init="in_range"), 2)
+    a = ctrl.act(sim.reset(seed=0))
+    assert a.shape == (2, ctrl.train_config.n_agents, 2) and np.isfinite(a).all()
+    meta["estimator"] = {"accel": "fast"}
+    (run / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="estimator"):
+        load_controller(run)
