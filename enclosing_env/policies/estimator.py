@@ -62,8 +62,12 @@ class EstimatorParams:
 
     sigma_d: float = 0.1          # assumed σ of the range reading (m)
     sigma_alpha: float = 0.1      # assumed σ of the bearing reading (rad)
-    accel: float = 1e-4           # spectral density of the target's acceleration (m²/s³)
-    psi_gain: float = 0.3         # smoothing gain of ψ± per control step, in (0, 1]
+    accel: float = 1e-6           # spectral density of the target's acceleration (m²/s³)
+    psi_gain: float = 0.3         # correction gain of ψ± per control step (its largest), in (0, 1]
+    psi_rate_gain: float = 0.05   # correction gain of the neighbours' rates at psi_gain, in [0, 1]
+    psi_noise_ref: float = 0.0164  # the gain is (ref/σ̂)², σ̂ the gaps' measured noise (rad); 0: fixed
+    psi_gain_min: float = 0.01    # the smallest gain
+    psi_noise_time: float = 5.0   # averaging time of σ̂² (s)
     psi_jump: float = 0.5         # a gap reading this far (rad) from the estimate restarts it
     compensate: bool = True       # present the world in the target's frame (module docstring)
 
@@ -72,6 +76,13 @@ class EstimatorParams:
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
         object.__setattr__(self, "psi_gain", check_param("psi_gain", self.psi_gain, low=0.0, high=1.0,
                                                          low_open=True))
+        object.__setattr__(self, "psi_rate_gain", check_param("psi_rate_gain", self.psi_rate_gain, low=0.0,
+                                                              high=1.0))
+        object.__setattr__(self, "psi_noise_ref", check_param("psi_noise_ref", self.psi_noise_ref, low=0.0))
+        object.__setattr__(self, "psi_gain_min", check_param("psi_gain_min", self.psi_gain_min, low=0.0,
+                                                             high=self.psi_gain, low_open=True))
+        object.__setattr__(self, "psi_noise_time", check_param("psi_noise_time", self.psi_noise_time, low=0.0,
+                                                               low_open=True))
         object.__setattr__(self, "psi_jump", check_param("psi_jump", self.psi_jump, low=0.0, low_open=True))
         if not isinstance(self.compensate, (bool, np.bool_)):
             raise ValueError(f"compensate={self.compensate!r} is invalid: must be True or False")
@@ -108,16 +119,26 @@ class Estimator:
         self.inner, self.config = inner, config
         self._layout = lay = layout_for(config)
         self._dim = lay.dim
-        self._bound = np.array([config.v_max, config.omega_max])
+        #: the saturation the world applies to a command (the dead reckoning moves by the saturated
+        #: action); a training wrapper whose action box is smaller sets its own
+        self.bound = np.array([config.v_max, config.omega_max], dtype=np.float64)
         self._rl = lay["y_e_norm"] if "y_e_norm" in lay.fields else None
         self._bearings = [(lay[f], lay[flag]) for f, flag in _BEARINGS if f in lay.fields]
         self._nn = (lay["nn_sin_bearing"], lay["nn_cos_bearing"]) if "nn_sin_bearing" in lay.fields else None
         self._n: int | None = None
 
     # ----------------------------------------------------------------- state
-    def reset(self) -> None:
-        """Forget every robot's estimates: the next ``act`` starts a new episode."""
-        self._n = None
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        """Forget every robot's estimates (the next ``act`` starts a new episode), or only those of
+        ``rows`` (an index or mask into the flattened robots: their episodes restart)."""
+        if rows is None or self._n is None:
+            self._n = None
+            return
+        for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied):
+            arr[rows] = 0.0
+        self.tracked[rows] = False
+        self.psi_on[rows] = False
+        self.psi_count[rows] = 0
 
     def _start(self, M: int) -> None:
         self._n = M
@@ -127,6 +148,10 @@ class Estimator:
         self.tracked = np.zeros(M, dtype=bool)
         self.psi = np.zeros((M, 2))
         self.psi_on = np.zeros(M, dtype=bool)
+        self.nu = np.zeros((M, 2))            # clockwise rates of the robots behind and ahead (rad/s)
+        self.psi_var = np.zeros((M, 2))       # the gaps' measured noise variance (rad²)
+        self.psi_z = np.zeros((M, 2, 2))      # the last two gap readings (newest first)
+        self.psi_count = np.zeros(M, dtype=np.int64)  # readings since the gaps' last restart
         self.applied = np.zeros((M, 2))       # the physical action of the previous step
 
     def target_velocity(self) -> np.ndarray:
@@ -178,12 +203,34 @@ class Estimator:
             P = P - K @ P[:, :2, :]
             self.x[upd], self.P[upd] = x, 0.5 * (P + np.swapaxes(P, 1, 2))
 
-    def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray) -> np.ndarray:
-        """ψ± (M, 2), exponentially smoothed; restarted from the reading after a jump."""
-        prm = self.params
-        restart = has & (~self.psi_on | (np.abs(gaps - self.psi).max(axis=1) > prm.psi_jump))
-        smoothed = self.psi + prm.psi_gain * (gaps - self.psi)
-        self.psi = np.where(restart[:, None], gaps, np.where(has[:, None], smoothed, self.psi))
+    def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray, own_rate: np.ndarray) -> np.ndarray:
+        """ψ± (M, 2) filtered (module docstring): predicted from the robot's own clockwise rate
+        around the target and the neighbours' estimated rates, then corrected, with gains that
+        fall as the measured noise of the gaps rises; restarted from the reading after a jump."""
+        prm, dt = self.params, self.config.dt
+        # ψ⁻ grows with the robot's own rate and shrinks with the robot behind's; ψ⁺ the reverse
+        pred = self.psi + dt * np.stack([own_rate - self.nu[:, 0], self.nu[:, 1] - own_rate], axis=1)
+        resid = gaps - pred
+        restart = has & (~self.psi_on | (np.abs(resid).max(axis=1) > prm.psi_jump))
+        # the gaps' noise from the readings alone (not from this filter's residuals, which its own lag
+        # would inflate): a second difference z_k − 2z_{k−1} + z_{k−2} of white noise has variance
+        # 6σ², of a smooth gap almost none. Only across three readings with no restart in between.
+        track = has & ~restart
+        second = track & (self.psi_count >= 2)
+        lam = dt / prm.psi_noise_time
+        d2 = gaps - 2.0 * self.psi_z[:, 0] + self.psi_z[:, 1]
+        self.psi_var = np.where(second[:, None], (1.0 - lam) * self.psi_var + lam * d2 ** 2 / 6.0, self.psi_var)
+        self.psi_count = np.where(track, self.psi_count + 1, np.where(has, 1, 0))
+        self.psi_z = np.where(has[:, None, None], np.stack([gaps, self.psi_z[:, 0]], axis=1), self.psi_z)
+        if prm.psi_noise_ref > 0.0:
+            g = np.clip(prm.psi_noise_ref ** 2 / np.maximum(self.psi_var, 1e-300), prm.psi_gain_min, prm.psi_gain)
+        else:
+            g = np.full_like(resid, prm.psi_gain)
+        b = prm.psi_rate_gain * (g / prm.psi_gain) ** 2  # the rates' gain falls as the square (α-β)
+        nu = self.nu + (b / dt) * resid * np.array([-1.0, 1.0])
+        self.psi = np.where(restart[:, None], gaps, np.where(has[:, None], pred + g * resid, self.psi))
+        # a restarted pair of gaps assumes its neighbours move as the robot does
+        self.nu = np.where(restart[:, None], own_rate[:, None], np.where(has[:, None], nu, self.nu))
         self.psi_on = has
         return np.where(has[:, None], self.psi, gaps)
 
@@ -193,8 +240,14 @@ class Estimator:
         if obs.ndim < 1 or obs.shape[-1] != self._dim:
             raise ValueError(f"observations have shape {obs.shape}, expected (..., {self._dim}) "
                              "(the inner controller's layout)")
-        lead = obs.shape[:-1]
-        o = obs.reshape(-1, self._dim).astype(np.float64)
+        shown, ctx = self.observe(obs.reshape(-1, self._dim))
+        a = self.inner.act(shown.astype(obs.dtype if obs.dtype.kind == "f" else np.float32))
+        return self.command(np.asarray(a, dtype=np.float64).reshape(-1, 2), ctx).reshape(obs.shape[:-1] + (2,))
+
+    def observe(self, obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """One control instant's readings (M, dim) in: the state moves on and the observation to
+        show the inner controller (M, dim, float64) comes out, with what ``command`` needs."""
+        o = np.asarray(obs, dtype=np.float64)
         M = o.shape[0]
         if self._n != M:
             self._start(M)
@@ -230,7 +283,12 @@ class Estimator:
         dd = out[:, lay["d_target"]]
         out[:, lay["in_range"]] = np.where(ok, ((dd >= cfg.r0) & (dd <= 2.0 * cfg.R)).astype(float),
                                            o[:, lay["in_range"]])
-        gaps = self._smooth_gaps(o[:, lay["has_neighbour"]] > 0.5, o[:, [lay["psi_minus"], lay["psi_plus"]]])
+        # the robot's own clockwise rate around the target over the last step: (r × ṗ_rel)/d²
+        mid = th - 0.5 * self.applied[:, 1] * cfg.dt
+        wx, wy = vt[:, 0] - v_prev * np.cos(mid), vt[:, 1] - v_prev * np.sin(mid)  # −ṗ_rel
+        own_rate = np.where(ok, -(rel[:, 0] * wy - rel[:, 1] * wx) / np.maximum(d_hat, _D_FLOOR) ** 2, 0.0)
+        gaps = self._smooth_gaps(o[:, lay["has_neighbour"]] > 0.5, o[:, [lay["psi_minus"], lay["psi_plus"]]],
+                                 own_rate)
         out[:, lay["psi_minus"]], out[:, lay["psi_plus"]] = gaps[:, 0], gaps[:, 1]
         if self._rl is not None:
             out[:, self._rl:self._rl + len(RL_FIELDS)] = rl_features(out[:, :10], cfg.R)
@@ -241,11 +299,14 @@ class Estimator:
             out[:, lay["d_target_rate"]] = np.where(ok, (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe, 0.0)
             out[:, lay["alpha_target_rate"]] = np.where(
                 ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
-        a = np.asarray(self.inner.act(out.astype(obs.dtype if obs.dtype.kind == "f" else np.float32)),
-                       dtype=np.float64).reshape(M, 2)
-        phys = self._real(a, th, th_v, vt, moving)
-        self.applied = np.clip(phys, -self._bound, self._bound)
-        return phys.reshape(lead + (2,))
+        return out, (th, th_v, vt, moving)
+
+    def command(self, action: np.ndarray, ctx: tuple[np.ndarray, ...]) -> np.ndarray:
+        """The real command (M, 2) for the inner controller's action (M, 2) on ``observe``'s
+        observation; remembered (saturated to ``bound``) for the dead reckoning."""
+        phys = self._real(np.asarray(action, dtype=np.float64), *ctx)
+        self.applied = np.clip(phys, -self.bound, self.bound)
+        return phys
 
     def _real(self, a: np.ndarray, th: np.ndarray, th_v: np.ndarray, vt: np.ndarray,
               moving: np.ndarray) -> np.ndarray:

@@ -185,10 +185,12 @@ def _algorithm_class(name: str) -> Any:
 
 # ---------------------------------------------------------------------- callbacks
 def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval_episodes: int, eval_seed: int,
-               eval_freq: int, checkpoint_freq: int, total: int, progress: bool, slots: int) -> list[Any]:
+               eval_freq: int, checkpoint_freq: int, total: int, progress: bool, slots: int,
+               estimator: Any = None) -> list[Any]:
     """``eval_cfgs``: (condition, configuration) pairs; with more than one, ``eval_episodes`` are
     shared among them (at least 10 each), the learning curve pools their episodes and
-    ``validation.csv`` holds one row per condition."""
+    ``validation.csv`` holds one row per condition. ``estimator``: ``EstimatorParams`` to evaluate
+    the model behind (as it trains)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from ..evaluation import evaluate, summarize
@@ -210,7 +212,10 @@ def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval
 
         def _evaluate(self) -> None:
             vn = self.model.get_vec_normalize_env()
-            pol = SB3Policy.from_model(self.model, vn, self.training_env_config)
+            pol: Any = SB3Policy.from_model(self.model, vn, self.training_env_config)
+            if estimator is not None:
+                from ..policies.estimator import Estimator
+                pol = Estimator(pol, self.training_env_config, estimator)
             per = eval_episodes if len(eval_cfgs) == 1 else max(10, -(-eval_episodes // len(eval_cfgs)))
             pooled: dict[str, list[np.ndarray]] = {}
             for name, cfg in eval_cfgs:
@@ -288,7 +293,8 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
           progress: bool = True, torch_threads: int = 1, net_arch: tuple[int, ...] = (64, 64),
           log_std_init: float = -0.5, lr_schedule: str = "linear",
           conditions: Sequence[str] | str | None = None,
-          eval_conditions: Sequence[str] | str | None = None, init_model: str | Path | None = None) -> Path:
+          eval_conditions: Sequence[str] | str | None = None, init_model: str | Path | None = None,
+          estimator: dict[str, Any] | None = None) -> Path:
     """Train an SB3 algorithm with parameter sharing; returns the run directory.
 
     ``total_timesteps`` counts agent-steps (one per robot per environment step), as SB3 counts
@@ -297,7 +303,10 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     a mixture name) — the environments are split into one group per condition, and the
     training-time evaluation shares its episodes among ``eval_conditions`` (default: the same
     conditions; validation split). ``init_model``: a run directory whose weights and
-    normalisation statistics start this run (fine-tuning; ``warm_start``).
+    normalisation statistics start this run (fine-tuning; ``warm_start``). ``estimator``: the
+    parameters of ``policies.estimator.Estimator`` (``{}``: its defaults) — the learner trains
+    behind it (``training.estimated.EstimatedVecEnv``), its evaluations run behind it, and the
+    run's config.json records them so that ``load_controller`` puts the model behind it too.
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -318,6 +327,12 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
             raise ValueError("eval_conditions needs conditions (a mixture to train on)")
         config = mixture_config(config, conds + val)
     algo_cls = _algorithm_class(algo)  # before touching the run directory: a typo costs nothing
+    est_params = None
+    if estimator is not None:
+        from dataclasses import asdict
+
+        from .estimated import estimator_params
+        est_params = estimator_params(estimator)
     source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
     kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
@@ -337,6 +352,8 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     }
     if init_model is not None:
         meta["init_model"] = str(init_model)
+    if est_params is not None:
+        meta["estimator"] = asdict(est_params)
     if conds is not None:
         sizes = [len(a) for a in np.array_split(np.arange(n_envs), len(conds))]
         meta["conditions"] = describe(conds, sizes)
@@ -345,6 +362,9 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
 
     venv = (EnclosingVecEnv(config, num_envs=n_envs, seed=seed) if conds is None
             else MixtureVecEnv(config, conds, num_envs=n_envs, seed=seed))
+    if est_params is not None:
+        from .estimated import EstimatedVecEnv
+        venv = EstimatedVecEnv(venv, config, est_params)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=kwargs.get("gamma", 0.99))
     model = algo_cls("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
@@ -355,7 +375,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     eval_cfgs = ([("train", eval_cfg)] if conds is None else
                  [(c, condition_config(eval_cfg, c, config.obs_extras)) for c in dict.fromkeys(val or conds)])
     cbs = _callbacks(run_dir, eval_cfgs, eval_episodes, eval_seed, eval_freq, checkpoint_freq,
-                     total_timesteps, progress, venv.num_envs)
+                     total_timesteps, progress, venv.num_envs, est_params)
     cbs[0].training_env_config = config
     model.learn(total_timesteps=total_timesteps, callback=cbs, tb_log_name=run_dir.name)
     model.save(run_dir / "model.zip")

@@ -1,0 +1,89 @@
+"""Training behind the onboard estimator: an SB3 ``VecEnvWrapper`` that puts
+``policies.estimator.Estimator`` between the environment and the learner.
+
+``EstimatedVecEnv(venv, config, params)`` wraps a parameter-sharing VecEnv (one slot per robot,
+``vector.EnclosingVecEnv`` or ``training.mixture.MixtureVecEnv``) whose observations have
+``config``'s layout and whose actions are normalised by ``config.action_scale``. The learner sees
+what the estimator would show a controller, and its action is read as the estimator's inner
+action: the wrapper turns it into the real command exactly as ``Estimator.act`` does at
+evaluation, so a policy trained here and run as ``Estimator(policy, config, params)`` meets the
+same observations.
+
+* The dead reckoning moves by the command as the environment applies it: normalised actions are
+  clipped to [−1, 1], so the estimator's ``bound`` is the action scale here.
+* A slot whose episode ended restarts its estimates; its ``terminal_observation`` (SB3 bootstraps
+  truncated episodes from it) is what the estimator would have shown at that instant.
+
+The rest of the SB3 stack (``VecMonitor``, ``VecNormalize``) wraps this one.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
+
+from ..core.config import EnclosingConfig
+from ..policies.estimator import Estimator, EstimatorParams
+
+
+class _NoInner:
+    def act(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - never called: the learner acts
+        raise RuntimeError("EstimatedVecEnv's estimator has no inner controller")
+
+
+class EstimatedVecEnv(VecEnvWrapper):
+    """``venv`` seen through the estimator (module docstring)."""
+
+    def __init__(self, venv: VecEnv, config: EnclosingConfig, params: EstimatorParams | None = None) -> None:
+        super().__init__(venv)
+        self.estimator = Estimator(_NoInner(), config, params)
+        scale = np.array(config.action_scale or (config.v_max, config.omega_max), dtype=np.float64)
+        self._scale = scale
+        if config.action_mode == "normalized":
+            self.estimator.bound = scale
+        self._ctx: tuple[np.ndarray, ...] | None = None
+
+    def _show(self, obs: np.ndarray) -> np.ndarray:
+        shown, self._ctx = self.estimator.observe(obs)
+        return shown.astype(np.float32)
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        self.estimator.reset()
+        return self._show(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * self._scale
+        real = self.estimator.command(a, self._ctx)
+        self.venv.step_async(real / self._scale)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rew, dones, infos = self.venv.step_wait()
+        done = np.asarray(dones, dtype=bool)
+        if done.any():
+            last = np.array(obs, copy=True)
+            for k in np.flatnonzero(done):
+                last[k] = infos[k]["terminal_observation"]
+            shown, _ = copy.deepcopy(self.estimator).observe(last)  # that instant, without committing it
+            for k in np.flatnonzero(done):
+                infos[k]["terminal_observation"] = shown[k].astype(np.float32)
+            self.estimator.reset(done)
+        return self._show(obs), rew, dones, infos
+
+    def get_estimator(self) -> Estimator:
+        return self.estimator
+
+
+def estimator_params(spec: Any) -> EstimatorParams:
+    """``EstimatorParams`` from a dict of its fields (``{}``: the defaults), or ``ValueError``."""
+    if isinstance(spec, EstimatorParams):
+        return spec
+    if not isinstance(spec, dict):
+        raise ValueError(f"estimator={spec!r} is invalid: must be an object of the estimator's parameters")
+    try:
+        return EstimatorParams(**spec)
+    except TypeError as err:
+        raise ValueError(f"estimator={spec!r} is invalid ({err})") from None
