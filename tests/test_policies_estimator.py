@@ -16,14 +16,15 @@ from enclosing_env.policies.registry import make_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::enclosing_env.policies.hybrid.GainBoundWarning")
 
+MODELS = Path(__file__).resolve().parents[1] / "baselines" / "models"
 CFG = EnclosingConfig(dt=0.1, obs_mode="rl", obs_extras=("rates", "age"), init="in_range", max_time=30.0)
 
 
 class Recorder:
-    """The hybrid law, keeping what it was shown."""
+    """A reference law (the hybrid law by default), keeping what it was shown."""
 
-    def __init__(self, config):
-        self.inner = make_policy("hybrid", config)
+    def __init__(self, config, name="hybrid"):
+        self.inner = make_policy(name, config)
         self.seen = []
 
     def act(self, obs):
@@ -46,7 +47,7 @@ def _roll(config, est, steps, B=4, seed=3):
 @pytest.mark.parametrize("compensate, atol", [(False, 2e-5), (True, 2e-4)])
 def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
     rec = Recorder(CFG)
-    est = Estimator(rec, CFG, psi_gain=1.0, compensate=compensate)
+    est = Estimator(rec, CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=compensate)
     _, _, raw = _roll(CFG, est, 60)
     lay = layout_for(CFG)
     keep = [i for i, f in enumerate(lay.fields) if f not in ("d_target_rate", "alpha_target_rate")]
@@ -59,7 +60,7 @@ def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
 def test_noisy_range_and_bearing_are_filtered():
     cfg = CFG.replace(sensor_noise={"d": 0.05, "alpha": 0.05, "psi": 0.0})
     rec = Recorder(cfg)
-    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0)
+    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0, psi_noise_ref=0.0)
     _, truth, raw = _roll(cfg, est, 250, B=8)
     lay = layout_for(cfg)
     seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
@@ -149,7 +150,7 @@ def test_load_controller_applies_the_estimator_of_config_json(tmp_path):
     from enclosing_env.policies.safety_filter import SafetyFilter
     from enclosing_env.training.sb3 import load_controller
 
-    src = Path(__file__).resolve().parents[1] / "baselines" / "models" / "ppo_world"
+    src = MODELS / "ppo_world"
     run = tmp_path / "run"
     shutil.copytree(src, run)
     meta = json.loads((run / "config.json").read_text())
@@ -165,3 +166,39 @@ def test_load_controller_applies_the_estimator_of_config_json(tmp_path):
     (run / "config.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="estimator"):
         load_controller(run)
+
+
+def test_the_gap_noise_is_measured_and_the_gaps_are_smoothed_accordingly():
+    pytest.importorskip("stable_baselines3")
+    from enclosing_env.training.sb3 import SB3Policy
+
+    # the committed learned law (continuous feedback; the hybrid law's switching keeps its robots
+    # re-ordering for longer than this episode)
+    ppo = SB3Policy.load(MODELS / "ppo_world")
+    noisy = ppo.train_config.replace(init="in_range", max_time=45.0, sensor_noise={"psi": 0.1})
+    rec = Recorder(noisy)
+    rec.inner = ppo
+    est = Estimator(rec, noisy)
+    _, truth, raw = _roll(noisy, est, 400, B=8)
+    on = est.psi_count >= 50
+    assert on.mean() > 0.3  # robots whose neighbours kept their order for 5 s
+    np.testing.assert_allclose(np.sqrt(np.median(est.psi_var[on])), 0.1, rtol=0.3)  # σ̂ from second differences
+    lay = layout_for(noisy)
+    seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
+    rows = on.reshape(raw[0].shape[:-1])  # robots whose gaps were tracked through the last 5 s
+    err_f = np.concatenate([(seen[k][..., lay["psi_minus"]] - truth[k].sep.psi_minus)[rows] for k in range(350, 400)])
+    err_r = np.concatenate([(raw[k][..., lay["psi_minus"]] - truth[k].sep.psi_minus)[rows] for k in range(350, 400)])
+    assert err_f.std() < 0.5 * err_r.std()
+    # exact gaps: the measured noise stays near zero once formed, so the gain stays at its largest
+    ideal = Estimator(Recorder(CFG), CFG)
+    _roll(CFG, ideal, 200, B=8)
+    assert np.sqrt(np.median(ideal.psi_var)) < 0.01
+
+
+def test_a_manoeuvring_target_raises_the_allowed_acceleration():
+    walk = CFG.replace(target_motion={"kind": "random_walk", "speed": 0.3, "heading_noise": 1.0})
+    est = Estimator(Recorder(walk), walk, sigma_d=0.01, sigma_alpha=0.01)
+    _roll(walk, est, 200)
+    still = Estimator(Recorder(CFG), CFG, sigma_d=0.01, sigma_alpha=0.01)
+    _roll(CFG, still, 200)
+    assert np.median(est.nis) > 10 * max(np.median(still.nis), 1e-3)

@@ -62,7 +62,10 @@ class EstimatorParams:
 
     sigma_d: float = 0.1          # assumed σ of the range reading (m)
     sigma_alpha: float = 0.1      # assumed σ of the bearing reading (rad)
-    accel: float = 1e-6           # spectral density of the target's acceleration (m²/s³)
+    accel: float = 1e-8           # spectral density of the target's acceleration (m²/s³), at rest
+    accel_max: float = 1.0        # its largest value, for a manoeuvring target (= accel: fixed)
+    accel_power: float = 4.0      # accel × (NIS/2)^power, NIS the mean normalised innovation squared
+    accel_time: float = 2.0       # averaging time of the NIS (s)
     psi_gain: float = 0.3         # correction gain of ψ± per control step (its largest), in (0, 1]
     psi_rate_gain: float = 0.05   # correction gain of the neighbours' rates at psi_gain, in [0, 1]
     psi_noise_ref: float = 0.0164  # the gain is (ref/σ̂)², σ̂ the gaps' measured noise (rad); 0: fixed
@@ -72,8 +75,10 @@ class EstimatorParams:
     compensate: bool = True       # present the world in the target's frame (module docstring)
 
     def __post_init__(self) -> None:
-        for name in ("sigma_d", "sigma_alpha", "accel"):
+        for name in ("sigma_d", "sigma_alpha", "accel", "accel_time"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
+        object.__setattr__(self, "accel_max", check_param("accel_max", self.accel_max, low=self.accel))
+        object.__setattr__(self, "accel_power", check_param("accel_power", self.accel_power, low=0.0))
         object.__setattr__(self, "psi_gain", check_param("psi_gain", self.psi_gain, low=0.0, high=1.0,
                                                          low_open=True))
         object.__setattr__(self, "psi_rate_gain", check_param("psi_rate_gain", self.psi_rate_gain, low=0.0,
@@ -137,6 +142,7 @@ class Estimator:
         for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied):
             arr[rows] = 0.0
         self.tracked[rows] = False
+        self.nis[rows] = 2.0
         self.psi_on[rows] = False
         self.psi_count[rows] = 0
 
@@ -146,6 +152,7 @@ class Estimator:
         self.x = np.zeros((M, 4))            # target (x, y, vx, vy) in the odometry frame
         self.P = np.zeros((M, 4, 4))
         self.tracked = np.zeros(M, dtype=bool)
+        self.nis = np.full(M, 2.0)            # mean normalised innovation squared (2 when consistent)
         self.psi = np.zeros((M, 2))
         self.psi_on = np.zeros(M, dtype=bool)
         self.nu = np.zeros((M, 2))            # clockwise rates of the robots behind and ahead (rad/s)
@@ -161,16 +168,20 @@ class Estimator:
     # ----------------------------------------------------------------- filter
     def _predict(self, dt: float) -> None:
         self.pose = unicycle_step(self.pose, self.applied, dt)
-        q = self.params.accel
+        prm = self.params
+        # the acceleration the model allows grows while the innovations are larger than the
+        # assumed noise explains (mean NIS above its expectation, 2): a manoeuvring target
+        q = (np.clip(prm.accel * (self.nis / 2.0) ** prm.accel_power, prm.accel, prm.accel_max)
+             if prm.accel_max > prm.accel else np.full(len(self.nis), prm.accel))
         self.x[:, :2] += dt * self.x[:, 2:]
         P = self.P
         # F P Fᵀ for F = [[I, dt·I], [0, I]], then the white-acceleration Q
         P[:, :2, :] += dt * P[:, 2:, :]
         P[:, :, :2] += dt * P[:, :, 2:]
         for i in range(2):
-            P[:, i, i] += q * dt ** 3 / 3.0
-            P[:, i, i + 2] += q * dt ** 2 / 2.0
-            P[:, i + 2, i] += q * dt ** 2 / 2.0
+            P[:, i, i] += q * (dt ** 3 / 3.0)
+            P[:, i, i + 2] += q * (dt ** 2 / 2.0)
+            P[:, i + 2, i] += q * (dt ** 2 / 2.0)
             P[:, i + 2, i + 2] += q * dt
 
     def _update(self, fresh: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> None:
@@ -199,7 +210,11 @@ class Estimator:
             Si = np.stack([np.stack([S[:, 1, 1], -S[:, 0, 1]], -1), np.stack([-S[:, 1, 0], S[:, 0, 0]], -1)], -2)
             Si /= det[:, None, None]
             K = P[:, :, :2] @ Si                                   # (m, 4, 2)
-            x = x + np.einsum("kij,kj->ki", K, z[upd] - x[:, :2])
+            innov = z[upd] - x[:, :2]
+            nis = np.einsum("ki,kij,kj->k", innov, Si, innov)
+            lam = self.config.dt / prm.accel_time
+            self.nis[upd] = (1.0 - lam) * self.nis[upd] + lam * nis
+            x = x + np.einsum("kij,kj->ki", K, innov)
             P = P - K @ P[:, :2, :]
             self.x[upd], self.P[upd] = x, 0.5 * (P + np.swapaxes(P, 1, 2))
 
