@@ -72,6 +72,7 @@ class EstimatorParams:
     psi_gain_min: float = 0.01    # the smallest gain
     psi_noise_time: float = 5.0   # averaging time of σ̂² (s)
     psi_jump: float = 0.5         # a gap reading this far (rad) from the estimate restarts it
+    psi_jump_frac: float = 0.4    # … or this fraction of the gap, if smaller
     compensate: bool = True       # present the world in the target's frame (module docstring)
 
     def __post_init__(self) -> None:
@@ -89,6 +90,8 @@ class EstimatorParams:
         object.__setattr__(self, "psi_noise_time", check_param("psi_noise_time", self.psi_noise_time, low=0.0,
                                                                low_open=True))
         object.__setattr__(self, "psi_jump", check_param("psi_jump", self.psi_jump, low=0.0, low_open=True))
+        object.__setattr__(self, "psi_jump_frac", check_param("psi_jump_frac", self.psi_jump_frac, low=0.0,
+                                                              low_open=True))
         if not isinstance(self.compensate, (bool, np.bool_)):
             raise ValueError(f"compensate={self.compensate!r} is invalid: must be True or False")
 
@@ -226,7 +229,10 @@ class Estimator:
         # ψ⁻ grows with the robot's own rate and shrinks with the robot behind's; ψ⁺ the reverse
         pred = self.psi + dt * np.stack([own_rate - self.nu[:, 0], self.nu[:, 1] - own_rate], axis=1)
         resid = gaps - pred
-        restart = has & (~self.psi_on | (np.abs(resid).max(axis=1) > prm.psi_jump))
+        # a neighbour changed: a jump beyond psi_jump, or beyond psi_jump_frac of the gap (a large
+        # team's gaps are smaller than psi_jump)
+        jump = np.minimum(prm.psi_jump, prm.psi_jump_frac * np.maximum(gaps, pred))
+        restart = has & (~self.psi_on | (np.abs(resid) > jump).any(axis=1))
         # the gaps' noise from the readings alone (not from this filter's residuals, which its own lag
         # would inflate): a second difference z_k − 2z_{k−1} + z_{k−2} of white noise has variance
         # 6σ², of a smooth gap almost none. Only across three readings with no restart in between.
@@ -336,7 +342,10 @@ class Estimator:
         sign = np.where(v_v < 0.0, -1.0, 1.0)
         heading = np.arctan2(sign * wy, sign * wx)
         real = np.stack([sign * np.hypot(wx, wy), wrap_angle(heading - th) / dt], axis=-1)
-        return np.where(moving[:, None], real, a)
+        # a (nearly) standing virtual robot has no direction to lend the real one: turning towards
+        # v̂_T, noise when v̂_T ≈ 0, would spin it; it keeps the inner action then
+        use = moving & (np.abs(v_v) > 2.0 * np.hypot(vt[:, 0], vt[:, 1]))
+        return np.where(use[:, None], real, a)
 
     def describe(self) -> dict[str, Any]:
         return asdict(self.params)
