@@ -98,6 +98,8 @@ class EstimatorParams:
 
 #: A range below which the bearing's covariance is floored (m): d·σ_α vanishes at the target.
 _D_FLOOR = 0.05
+#: Below this speed (m/s) a commanded velocity has no direction worth turning to.
+_W_FLOOR = 0.01
 #: The initial standard deviation of the target's velocity (m/s): a moving target is not known.
 _V0_STD = 1.0
 #: Every bearing of the observation, with the flag that says it is measured.
@@ -342,9 +344,9 @@ class Estimator:
         sign = np.where(v_v < 0.0, -1.0, 1.0)
         heading = np.arctan2(sign * wy, sign * wx)
         real = np.stack([sign * np.hypot(wx, wy), wrap_angle(heading - th) / dt], axis=-1)
-        # a (nearly) standing virtual robot has no direction to lend the real one: turning towards
-        # v̂_T, noise when v̂_T ≈ 0, would spin it; it keeps the inner action then
-        use = moving & (np.abs(v_v) > 2.0 * np.hypot(vt[:, 0], vt[:, 1]))
+        # a real velocity of (nearly) zero has no direction: turning towards it (noise when v̂_T ≈ 0
+        # and the inner robot stands still) would spin the robot; it keeps the inner action then
+        use = moving & (np.hypot(wx, wy) > _W_FLOOR)
         return np.where(use[:, None], real, a)
 
     def describe(self) -> dict[str, Any]:
