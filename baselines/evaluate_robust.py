@@ -56,13 +56,15 @@ def entries(models: list[str], seed: int, bare: bool, filtered: bool,
         name = Path(m).name if Path(m).name != "best" else Path(m).parent.name
         ctrl = load_controller(m)
         check_held_out(ctrl.run_meta, seed)
+        if filter_only and not isinstance(ctrl, (SafetyFilter, Estimator)):
+            ctrl, name = _filtered(ctrl), f"{name} + filter"
+            if estimator is None:
+                out.append((name, ctrl))
+                continue
         if estimator is not None:  # the controller behind an onboard estimator with these parameters
             est = Estimator(ctrl, ctrl.train_config, **estimator)
             est.train_config = est.config  # type: ignore[attr-defined]
             out.append((f"{name} + estimator {json.dumps(estimator, separators=(',', ':'))}", est))
-            continue
-        if filter_only and not isinstance(ctrl, SafetyFilter):
-            out.append((f"{name} + filter", _filtered(ctrl)))
             continue
         out.append((name, ctrl))
         if bare and isinstance(ctrl, SafetyFilter):

@@ -72,7 +72,7 @@ def test_committed_model_loads_and_acts():
     assert len(ev) == 2 and np.isfinite(ev.columns["final_spacing_error"]).all()
 
 
-COMMITTED = sorted(p.parent for p in (MODEL.parent).glob("*/model.zip"))
+COMMITTED = sorted(p.parent for p in (MODEL.parent).glob("*/config.json"))  # a controller may reuse weights
 #: Every world-model condition preset (``paper`` is a start, not a world).
 CONDITION_PRESETS = ("default", "noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")
 
