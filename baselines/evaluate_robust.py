@@ -50,14 +50,15 @@ HEADLINE_TABLE = (
 
 
 def entries(models: list[str], seed: int, bare: bool, filtered: bool,
-            filter_only: bool = False, estimator: dict[str, Any] | None = None) -> list[tuple[str, Any, Any]]:
+            filter_only: bool = False, estimator: dict[str, Any] | None = None,
+            filter_params: dict[str, Any] | None = None) -> list[tuple[str, Any, Any]]:
     out = []
     for m in models:
         name = Path(m).name if Path(m).name != "best" else Path(m).parent.name
         ctrl = load_controller(m)
         check_held_out(ctrl.run_meta, seed)
         if filter_only and not isinstance(ctrl, (SafetyFilter, Estimator)):
-            ctrl, name = _filtered(ctrl), f"{name} + filter"
+            ctrl, name = _filtered(ctrl, filter_params), f"{name} + filter"
             if estimator is None:
                 out.append((name, ctrl))
                 continue
@@ -74,8 +75,8 @@ def entries(models: list[str], seed: int, bare: bool, filtered: bool,
     return [(label, lambda cfg, p=p: p, getattr(p, "train_config", None) or p.config) for label, p in out]
 
 
-def _filtered(pol: SB3Policy) -> SafetyFilter:
-    f = SafetyFilter(pol, pol.train_config)
+def _filtered(pol: SB3Policy, params: dict[str, Any] | None = None) -> SafetyFilter:
+    f = SafetyFilter(pol, pol.train_config, **(params or {}))
     f.train_config = f.config  # type: ignore[attr-defined]
     return f
 
@@ -85,7 +86,8 @@ def _base(own: Any, n: int) -> Any:
 
 
 def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator,
+                   args.filter_params)
     conds = conditions(noise=(0.03, 0.1), dropout=(), speeds=(0.3,), kinds=("constant", "random_walk"), actuator=0.0)
     conds = [c for c in conds if c.name != "stall 1"] + [STALL_DETECT]
     if args.only_ideal:
@@ -101,7 +103,8 @@ def run_headline(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
-    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator)
+    ents = entries(args.model, args.seed, args.no_filter, args.filter, args.filter_only, args.estimator,
+                   args.filter_params)
     conds = conditions(noise=args.noise, dropout=(), speeds=args.speeds, kinds=("constant", "random_walk"),
                        actuator=0.0)
     conds = [c for c in conds if c.family != "failure"]
@@ -135,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filter-only", action="store_true",
                    help="evaluate an unfiltered model only with the default filter")
     p.add_argument("--only-ideal", action="store_true", help="headline: the ideal world only")
+    p.add_argument("--filter-params", type=json.loads, default=None, metavar="JSON",
+                   help="the safety filter's parameters for --filter/--filter-only (e.g. '{\"d_min\": 0.45}')")
     p.add_argument("--estimator", type=json.loads, default=None, metavar="JSON",
                    help='evaluate each model behind policies.estimator.Estimator with these parameters '
                         '(e.g. \'{"accel": 0.5}\'), instead of as its run directory says')
