@@ -1,5 +1,6 @@
 """An onboard estimator in front of any controller: a Kalman filter on the target, a smoother on
-the neighbour gaps, and (optionally) compensation of the target's motion.
+the neighbour gaps, and (optionally) compensation of the target's motion. Design and
+measurements: docs/world_models.md ("Coping with the world models").
 
 ``Estimator(inner, config)`` is a *stateful* controller: each robot keeps, from its own readings
 and its own commands only (nothing global, nothing from another robot):
@@ -7,22 +8,32 @@ and its own commands only (nothing global, nothing from another robot):
 * **its pose by dead reckoning** (x, y, θ) in an odometry frame fixed at its pose when the episode
   started, moved by the exact arc (eq. (1)) of the action it applied (saturated to (v̄, ω̄));
 * **the target's position and velocity** in that frame: a linear Kalman filter with a
-  constant-velocity model (white acceleration of spectral density ``accel`` m²/s³). Each fresh
-  reading (d̃_i0, α̃_i0) is turned into a point of the odometry frame, with the reading's
-  covariance rotated from polar form (σ_d radially, d·σ_α across), ``sigma_d`` and ``sigma_alpha``
-  being the noise levels the filter *assumes* (design parameters, not the world's σ, which a robot
-  does not know). A stale reading (``age`` > 0 under dropout) is not used twice (without the
-  ``"age"`` group a repeated reading counts as a new one);
-* **the two neighbour gaps ψ⁻, ψ⁺**, exponentially smoothed with gain ``psi_gain`` per control
-  step, restarted from the reading when it jumps by more than ``psi_jump`` rad (a neighbour changed,
-  appeared or vanished) or when the robot had no neighbour.
+  constant-velocity model (white acceleration). Each fresh reading (d̃_i0, α̃_i0) is turned into
+  a point of the odometry frame, with the reading's covariance rotated from polar form (σ_d
+  radially, d·σ_α across), ``sigma_d`` and ``sigma_alpha`` being the noise levels the filter
+  *assumes* (design parameters, not the world's σ, which a robot does not know). The
+  acceleration density is ``accel`` while the filter is consistent and grows up to
+  ``accel_max`` as accel·(NIS̄/2)^``accel_power`` when it is not, NIS̄ being the mean (over
+  ``accel_time`` s) normalised innovation squared, 2 for a consistent 2-D reading: a small value
+  averages noise away, a manoeuvring target raises it. A stale reading (``age`` > 0 under
+  dropout) is not used twice (without the ``"age"`` group a repeated reading counts as new);
+* **the two neighbour gaps ψ⁻, ψ⁺**, each predicted from the robot's own clockwise rate around
+  the target (known from its own motion: this keeps its own feedback free of filter lag) and an
+  estimated rate of the neighbour, then corrected by the reading with gain g and the neighbour's
+  rate with gain ``psi_rate_gain``·(g/``psi_gain``)². g = clip((``psi_noise_ref``/σ̂)²,
+  ``psi_gain_min``, ``psi_gain``), σ̂² being the gaps' noise measured from the readings alone (the
+  mean, over ``psi_noise_time`` s, of (z_k − 2z_{k−1} + z_{k−2})²/6, which white noise of σ gives
+  as σ² and a smooth gap as almost 0) — not from the filter's residuals, which its own lag would
+  inflate. A gap restarts from its reading when it jumps by more than min(``psi_jump``,
+  ``psi_jump_frac`` × the gap) (a neighbour changed, appeared or vanished) or when the robot had
+  no neighbour.
 
 The inner controller sees the observation rebuilt from the estimates: d_i0 and α_i0 from the
 filtered target, ψ± smoothed, the flags and every learner feature recomputed from those
 (``core.observation.rl_features``, the same function the environment uses), and, with the
 ``"rates"`` group, ḋ_i0 and α̇_i0 from the filter's relative velocity instead of differenced noisy
 readings. With a static target and exact readings the filter reproduces the readings (to float32
-rounding: the observation's own precision), so only the gap smoothing changes what the inner
+rounding: the observation's own precision), so only the gap filter changes what the inner
 controller sees.
 
 **Target-motion compensation** (``compensate=True``, the default). For a target moving at v_T the
@@ -31,7 +42,8 @@ heading θ' = angle(e(θ) − v_T/v) and speed v' = v·|e(θ) − v_T/v|. The in
 bearings relative to θ' (the world as if the target stood still) and its action (v', ω') is read
 as the virtual robot's: the real command turns the heading, within one step, to the direction of
 v̂_T + v'·e(θ' + ω'·dt) and sets the speed to its length (signed as v'). With v̂_T = 0 this is the
-inner action itself. Off with ``compensate=False``.
+inner action itself, and so is a command whose real velocity would be (nearly) zero. Off with
+``compensate=False``.
 
 The estimator reads and returns the inner controller's own observation layout (``self.config``
 is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
