@@ -357,14 +357,7 @@ def test_ties_at_scale_match_brute_force(rng):
     xy = base[rng.integers(0, 4, n)] * (2.0 ** rng.integers(-1, 2, n))[:, None]
     phi = np.arctan2(xy[:, 1], xy[:, 0])[None]
     inr = (rng.random((1, n)) < 0.9)
-    sep = separation_angles(phi, inr)
-    pm, pp, has = brute_force(phi, inr)
-    np.testing.assert_allclose(sep.psi_minus, pm, atol=1e-12)
-    np.testing.assert_allclose(sep.psi_plus, pp, atol=1e-12)
-    np.testing.assert_array_equal(sep.has_neighbour, has)
-    b, i = np.nonzero(has)
-    j = sep.next_idx[b, i]
-    np.testing.assert_allclose(angle_mod_2pi(phi[b, j] - phi[b, i]), pm[b, i], atol=1e-12)
+    _check_separation(phi, inr)
 
 
 @given(arrays(np.float64, (2, 40), elements=st.sampled_from([-np.pi, -1.0, 0.0, 0.5, 2.0, np.pi])),
