@@ -9,7 +9,7 @@ pytest.importorskip("stable_baselines3")
 
 from enclosing_env.cli import main  # noqa: E402
 from enclosing_env.policies.estimator import Estimator, EstimatorParams  # noqa: E402
-from enclosing_env.training.estimated import EstimatedVecEnv, estimator_params  # noqa: E402
+from enclosing_env.training.estimated import EstimatedVecEnv  # noqa: E402
 from enclosing_env.training.mixture import MixtureVecEnv  # noqa: E402
 from enclosing_env.training.sb3 import load_controller  # noqa: E402
 from enclosing_env.training.task import training_config  # noqa: E402
@@ -46,7 +46,7 @@ def test_the_learner_sees_what_the_estimator_shows_at_evaluation():
     est = Estimator(Replay(acts, scale), cfg)
     est.bound = scale  # the normalised action box is the applied saturation here
     obs = plain.reset()
-    for k in range(steps - 1):
+    for _ in range(steps - 1):
         plain.step_async(est.act(obs) / scale)
         obs = plain.step_wait()[0]
     est.act(obs)
@@ -79,12 +79,12 @@ def test_an_ended_episode_restarts_its_estimates_and_its_terminal_observation_is
 
 
 def test_estimator_params_errors():
-    assert estimator_params({}) == EstimatorParams()
-    assert estimator_params({"accel": 0.5}).accel == 0.5
+    assert EstimatorParams.of({}) == EstimatorParams()
+    assert EstimatorParams.of({"accel": 0.5}).accel == 0.5
     with pytest.raises(ValueError, match="bogus"):
-        estimator_params({"bogus": 1})
+        EstimatorParams.of({"bogus": 1})
     with pytest.raises(ValueError, match="object"):
-        estimator_params([1])
+        EstimatorParams.of([1])
 
 
 def test_train_behind_the_estimator_records_it(tmp_path):

@@ -56,7 +56,7 @@ its episode. ``act`` accepts any leading shape with the same number of robots as
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -107,6 +107,20 @@ class EstimatorParams:
         if not isinstance(self.compensate, (bool, np.bool_)):
             raise ValueError(f"compensate={self.compensate!r} is invalid: must be True or False")
 
+    @classmethod
+    def of(cls, spec: Any) -> EstimatorParams:
+        """``spec`` itself if it is an ``EstimatorParams``, else one from a dict of its fields
+        (``{}``: the defaults); ``ValueError`` naming the value otherwise."""
+        if isinstance(spec, cls):
+            return spec
+        if not isinstance(spec, dict):
+            raise ValueError(f"estimator parameters {spec!r} are invalid: must be an object of the "
+                             "estimator's parameters")
+        try:
+            return cls(**spec)
+        except TypeError as err:
+            raise ValueError(f"estimator parameters {spec!r} are invalid ({err})") from None
+
 
 #: A range below which the bearing's covariance is floored (m): d·σ_α vanishes at the target.
 _D_FLOOR = 0.05
@@ -132,12 +146,7 @@ class Estimator:
             raise ValueError(f"config={config!r} is invalid: must be an EnclosingConfig")
         if params is not None and kwargs:
             raise ValueError("give the estimator's parameters either as params= or as keywords, not both")
-        try:
-            self.params = params if params is not None else EstimatorParams(**kwargs)
-        except TypeError as err:
-            raise ValueError(f"estimator parameters {kwargs!r} are invalid ({err})") from None
-        if not isinstance(self.params, EstimatorParams):
-            raise ValueError(f"params={params!r} is invalid: must be an EstimatorParams")
+        self.params = EstimatorParams.of(params if params is not None else kwargs)
         self.inner, self.config = inner, config
         self._layout = lay = layout_for(config)
         self._dim = lay.dim
@@ -361,5 +370,3 @@ class Estimator:
         use = moving & (np.hypot(wx, wy) > _W_FLOOR)
         return np.where(use[:, None], real, a)
 
-    def describe(self) -> dict[str, Any]:
-        return asdict(self.params)

@@ -20,7 +20,6 @@ The rest of the SB3 stack (``VecMonitor``, ``VecNormalize``) wraps this one.
 from __future__ import annotations
 
 import copy
-from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
@@ -75,15 +74,3 @@ class EstimatedVecEnv(VecEnvWrapper):
 
     def get_estimator(self) -> Estimator:
         return self.estimator
-
-
-def estimator_params(spec: Any) -> EstimatorParams:
-    """``EstimatorParams`` from a dict of its fields (``{}``: the defaults), or ``ValueError``."""
-    if isinstance(spec, EstimatorParams):
-        return spec
-    if not isinstance(spec, dict):
-        raise ValueError(f"estimator={spec!r} is invalid: must be an object of the estimator's parameters")
-    try:
-        return EstimatorParams(**spec)
-    except TypeError as err:
-        raise ValueError(f"estimator={spec!r} is invalid ({err})") from None

@@ -331,8 +331,8 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     if estimator is not None:
         from dataclasses import asdict
 
-        from .estimated import estimator_params
-        est_params = estimator_params(estimator)
+        from ..policies.estimator import EstimatorParams
+        est_params = EstimatorParams.of(estimator)
     source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
     kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
