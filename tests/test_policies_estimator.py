@@ -93,21 +93,56 @@ def test_compensation_makes_a_constant_target_look_static():
 
 def test_without_target_velocity_the_virtual_action_is_the_action():
     est = Estimator(Recorder(CFG), CFG)
+    est._start(2)
     a = np.array([[2.0, -0.7], [-1.0, 0.3]])
     th = np.array([0.4, -2.0])
-    out = est._real(a, th, th, np.zeros((2, 2)), np.array([True, True]))
+    out = est._real(a, th, th, np.zeros((2, 2)), np.array([True, True]), np.full(2, 3.0), np.zeros(2))
     np.testing.assert_allclose(out, a, atol=1e-12)
 
 
 def test_the_real_command_heads_along_the_target_velocity_plus_the_virtual_one():
     est = Estimator(Recorder(CFG), CFG)
+    est._start(1)
     vt = np.array([[0.3, 0.0]])
     a = np.array([[2.0, 1.0]])
     th = np.array([0.5])
-    v, w = est._real(a, th, th, vt, np.array([True]))[0]
+    v, w = est._real(a, th, th, vt, np.array([True]), np.array([3.0]), np.zeros(1))[0]
     want = vt[0] + 2.0 * np.array([np.cos(0.5 + 0.1), np.sin(0.5 + 0.1)])
     assert v == pytest.approx(np.hypot(*want))
     assert 0.5 + w * 0.1 == pytest.approx(np.arctan2(want[1], want[0]))
+
+
+def test_the_speed_up_scales_the_slow_speed_on_an_orbit_of_the_same_radius():
+    est = Estimator(Recorder(CFG), CFG, speedup=3.0)
+    est._start(1)
+    vt, a, th, d = np.array([[0.3, 0.0]]), np.array([[1.5, -0.5]]), np.array([0.5]), np.array([2.9])
+    est.v_slow[:] = 1.5  # the virtual speed's average has settled on the current one
+    v, w = est._real(a, th, th, vt, np.array([True]), d, np.ones(1))[0]
+    # the virtual robot runs at 3 × 1.5 m/s and turns by the inner's ω less the extra speed's orbit rate
+    v_v, w_v = 4.5, -0.5 - 3.0 / 2.9
+    want = vt[0] + v_v * np.array([np.cos(0.5 + w_v * 0.1), np.sin(0.5 + w_v * 0.1)])
+    assert v == pytest.approx(np.hypot(*want))
+    assert 0.5 + w * 0.1 == pytest.approx(np.arctan2(want[1], want[0]))
+    half = est._real(a, th, th, vt, np.array([True]), d, np.full(1, 0.5))[0]  # half the boost: half the extra
+    v_h = 1.5 + 0.5 * 2.0 * 1.5
+    want_h = vt[0] + v_h * np.array([np.cos(0.5 + (-0.5 - 1.5 / 2.9) * 0.1), np.sin(0.5 + (-0.5 - 1.5 / 2.9) * 0.1)])
+    assert half[0] == pytest.approx(np.hypot(*want_h))
+
+
+def test_the_speed_up_needs_a_moving_target_the_circle_and_room():
+    cfg = CFG.replace(obs_extras=("nearest",))
+    est = Estimator(Recorder(cfg), cfg)
+    lay = layout_for(cfg)
+    o = np.zeros((4, lay.dim))
+    o[:, lay["nearest_flag"]] = 1.0
+    o[:, lay["nearest_distance"]] = [3.0, 3.0, 3.0, 0.5]
+    d_hat = np.array([3.0, 3.0, 3.5, 3.0])
+    vt = np.array([[0.3, 0.0], [0.05, 0.0], [0.3, 0.0], [0.3, 0.0]])
+    r = est._boost(np.ones(4, dtype=bool), o, d_hat, vt)
+    # all of it; a target too slow; 0.5 m off the circle (band 0.3); a robot 0.5 m away (0.15 into the ramp)
+    np.testing.assert_allclose(r, [1.0, 0.0, 0.0, 0.15])
+    assert not Estimator(Recorder(CFG), CFG)._boost(np.ones(4, dtype=bool), np.zeros((4, layout_for(CFG).dim)),
+                                                    d_hat, vt).any()  # no nearest reading: no speed-up
 
 
 def test_reset_restarts_and_evaluate_resets_every_batch():

@@ -86,9 +86,23 @@ class EstimatorParams:
     psi_jump: float = 0.5         # a gap reading this far (rad) from the estimate restarts it
     psi_jump_frac: float = 0.4    # … or this fraction of the gap, if smaller
     compensate: bool = True       # present the world in the target's frame (module docstring)
+    meas_noise_time: float = 5.0  # averaging time (s) of the readings' measured noise; 0: assume sigma_*
+    sigma_min: float = 1e-3       # the measured σ's floor (m for the range, rad for the bearing)
+    odo_v: float = 0.1            # relative σ of the applied v once actuation noise is detected
+    odo_omega: float = 0.1        # … of the applied ω
+    odo_nis: float = 4.0          # the long mean NIS above which actuation noise is detected (latched)
+    odo_time: float = 10.0        # averaging time of that NIS (s)
+    speedup: float = 4.0          # orbit-speed factor around a moving target (1: off)
+    speedup_time: float = 2.0     # averaging time (s) of the virtual speed that is scaled
+    speedup_band: float = 0.15    # full speed-up within |d̂ − R| <= this (m), none beyond twice it
+    speedup_near: float = 0.35    # nearest robot at or within this distance (m): no speed-up …
+    speedup_clear: float = 1.0    # … full speed-up from speedup_near + this (m)
+    speedup_rise: float = 5.0     # the time (s) the free-to-speed-up weight takes to rise from 0 to 1
+    speedup_v0: float = 0.05      # estimated target speed (m/s) below which there is no speed-up …
+    speedup_v1: float = 0.15      # … full speed-up from this one (averaged with the speed)
 
     def __post_init__(self) -> None:
-        for name in ("sigma_d", "sigma_alpha", "accel", "accel_time"):
+        for name in ("sigma_d", "sigma_alpha", "accel", "accel_time", "sigma_min"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
         object.__setattr__(self, "accel_max", check_param("accel_max", self.accel_max, low=self.accel))
         object.__setattr__(self, "accel_power", check_param("accel_power", self.accel_power, low=0.0))
@@ -104,6 +118,14 @@ class EstimatorParams:
         object.__setattr__(self, "psi_jump", check_param("psi_jump", self.psi_jump, low=0.0, low_open=True))
         object.__setattr__(self, "psi_jump_frac", check_param("psi_jump_frac", self.psi_jump_frac, low=0.0,
                                                               low_open=True))
+        for name in ("meas_noise_time", "odo_v", "odo_omega", "speedup_near", "speedup_v0"):
+            object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0))
+        for name in ("odo_time", "speedup_time", "speedup_band", "speedup_clear", "speedup_rise"):
+            object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
+        object.__setattr__(self, "odo_nis", check_param("odo_nis", self.odo_nis, low=2.0, low_open=True))
+        object.__setattr__(self, "speedup", check_param("speedup", self.speedup, low=1.0))
+        object.__setattr__(self, "speedup_v1", check_param("speedup_v1", self.speedup_v1, low=self.speedup_v0,
+                                                           low_open=True))
         if not isinstance(self.compensate, (bool, np.bool_)):
             raise ValueError(f"compensate={self.compensate!r} is invalid: must be True or False")
 
@@ -157,6 +179,7 @@ class Estimator:
         self._bearings = [(lay[f], lay[flag]) for f, flag in _BEARINGS if f in lay.fields]
         self._nn = (lay["nn_sin_bearing"], lay["nn_cos_bearing"]) if "nn_sin_bearing" in lay.fields else None
         self._n: int | None = None
+        self._meas_prior = np.array([self.params.sigma_d ** 2, self.params.sigma_alpha ** 2])
 
     # ----------------------------------------------------------------- state
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -165,10 +188,17 @@ class Estimator:
         if rows is None or self._n is None:
             self._n = None
             return
-        for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied):
+        for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied,
+                    self.z_hist):
             arr[rows] = 0.0
+        self.meas_var[rows] = self._meas_prior
+        self.z_count[rows] = 0
         self.tracked[rows] = False
         self.nis[rows] = 2.0
+        self.nis_long[rows] = 2.0
+        self.odo_on[rows] = False
+        self.v_slow[rows] = 0.0
+        self.room[rows] = 0.0
         self.psi_on[rows] = False
         self.psi_count[rows] = 0
 
@@ -179,6 +209,10 @@ class Estimator:
         self.P = np.zeros((M, 4, 4))
         self.tracked = np.zeros(M, dtype=bool)
         self.nis = np.full(M, 2.0)            # mean normalised innovation squared (2 when consistent)
+        self.nis_long = np.full(M, 2.0)       # the same over odo_time
+        self.odo_on = np.zeros(M, dtype=bool)  # actuation noise detected
+        self.v_slow = np.zeros(M)             # the virtual speed, averaged over speedup_time
+        self.room = np.zeros(M)               # how free the robot is to speed up (rise-limited)
         self.psi = np.zeros((M, 2))
         self.psi_on = np.zeros(M, dtype=bool)
         self.nu = np.zeros((M, 2))            # clockwise rates of the robots behind and ahead (rad/s)
@@ -186,6 +220,9 @@ class Estimator:
         self.psi_z = np.zeros((M, 2, 2))      # the last two gap readings (newest first)
         self.psi_count = np.zeros(M, dtype=np.int64)  # readings since the gaps' last restart
         self.applied = np.zeros((M, 2))       # the physical action of the previous step
+        self.z_hist = np.zeros((M, 2, 2))     # the last two fresh target points (newest first)
+        self.z_count = np.zeros(M, dtype=np.int64)  # consecutive fresh readings
+        self.meas_var = np.tile(self._meas_prior, (M, 1))  # the readings' variance: range (m²), bearing (rad²)
 
     def target_velocity(self) -> np.ndarray:
         """The estimated target velocity (M, 2), in each robot's odometry frame."""
@@ -209,13 +246,36 @@ class Estimator:
             P[:, i, i + 2] += q * (dt ** 2 / 2.0)
             P[:, i + 2, i] += q * (dt ** 2 / 2.0)
             P[:, i + 2, i + 2] += q * dt
+        if prm.odo_v > 0.0 or prm.odo_omega > 0.0:
+            # the applied action's error moves the robot's pose estimate off its true pose; re-anchored
+            # at the estimate, that is a white step of the target's position in the odometry frame:
+            # along the heading by σ_v·|v|·dt, across the line of sight by d·σ_ω·|ω|·dt
+            th = self.pose[:, 2]
+            rel = self.x[:, :2] - self.pose[:, :2]
+            d = np.hypot(rel[:, 0], rel[:, 1])
+            e = rel / np.maximum(d, _D_FLOOR)[:, None]
+            s_v = (prm.odo_v * np.abs(self.applied[:, 0]) * dt) ** 2
+            s_w = (prm.odo_omega * np.abs(self.applied[:, 1]) * dt * d) ** 2
+            h = np.stack([np.cos(th), np.sin(th)], axis=-1)
+            n_ = np.stack([-e[:, 1], e[:, 0]], axis=-1)
+            # only once detected (latched): assumed always, it would stop the filter averaging noise
+            self.odo_on |= self.nis_long > prm.odo_nis
+            s_v, s_w = np.where(self.odo_on, s_v, 0.0), np.where(self.odo_on, s_w, 0.0)
+            P[:, :2, :2] += s_v[:, None, None] * h[:, :, None] * h[:, None, :]
+            P[:, :2, :2] += s_w[:, None, None] * n_[:, :, None] * n_[:, None, :]
 
     def _update(self, fresh: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> None:
         prm = self.params
         beta = self.pose[:, 2] + alpha
         cb, sb = np.cos(beta), np.sin(beta)
         z = self.pose[:, :2] + d[:, None] * np.stack([cb, sb], axis=-1)
-        var_r, var_t = prm.sigma_d ** 2, (np.maximum(d, _D_FLOOR) * prm.sigma_alpha) ** 2
+        if prm.meas_noise_time > 0.0:
+            self._measure_noise(fresh, z, cb, sb, d)
+            var_r = np.clip(self.meas_var[:, 0], prm.sigma_min ** 2, prm.sigma_d ** 2)
+            var_t = (np.maximum(d, _D_FLOOR) ** 2
+                     * np.clip(self.meas_var[:, 1], prm.sigma_min ** 2, prm.sigma_alpha ** 2))
+        else:
+            var_r, var_t = prm.sigma_d ** 2, (np.maximum(d, _D_FLOOR) * prm.sigma_alpha) ** 2
         Rm = np.empty((len(d), 2, 2))
         Rm[:, 0, 0] = var_r * cb ** 2 + var_t * sb ** 2
         Rm[:, 1, 1] = var_r * sb ** 2 + var_t * cb ** 2
@@ -240,9 +300,27 @@ class Estimator:
             nis = np.einsum("ki,kij,kj->k", innov, Si, innov)
             lam = self.config.dt / prm.accel_time
             self.nis[upd] = (1.0 - lam) * self.nis[upd] + lam * nis
+            lam = self.config.dt / prm.odo_time
+            self.nis_long[upd] = (1.0 - lam) * self.nis_long[upd] + lam * nis
             x = x + np.einsum("kij,kj->ki", K, innov)
             P = P - K @ P[:, :2, :]
             self.x[upd], self.P[upd] = x, 0.5 * (P + np.swapaxes(P, 1, 2))
+
+    def _measure_noise(self, fresh: np.ndarray, z: np.ndarray, cb: np.ndarray, sb: np.ndarray,
+                       d: np.ndarray) -> None:
+        """The readings' noise from the readings alone: the second difference of three consecutive
+        target points z (odometry frame) of a target that moves steadily is white noise's only
+        (variance 6σ²), split into its radial part (σ_d²) and its part across the line of sight
+        (d²σ_α²). Averaged over ``meas_noise_time`` s, from the assumed σ as the prior."""
+        lam = self.config.dt / self.params.meas_noise_time
+        d2 = z - 2.0 * self.z_hist[:, 0] + self.z_hist[:, 1]
+        radial = d2[:, 0] * cb + d2[:, 1] * sb
+        across = (-d2[:, 0] * sb + d2[:, 1] * cb) / np.maximum(d, _D_FLOOR)
+        use = fresh & (self.z_count >= 2)
+        sample = np.stack([radial, across], axis=-1) ** 2 / 6.0
+        self.meas_var = np.where(use[:, None], (1.0 - lam) * self.meas_var + lam * sample, self.meas_var)
+        self.z_hist = np.where(fresh[:, None, None], np.stack([z, self.z_hist[:, 0]], axis=1), self.z_hist)
+        self.z_count = np.where(fresh, self.z_count + 1, 0)
 
     def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray, own_rate: np.ndarray) -> np.ndarray:
         """ψ± (M, 2) filtered (module docstring): predicted from the robot's own clockwise rate
@@ -343,7 +421,25 @@ class Estimator:
             out[:, lay["d_target_rate"]] = np.where(ok, (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe, 0.0)
             out[:, lay["alpha_target_rate"]] = np.where(
                 ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
-        return out, (th, th_v, vt, moving)
+        return out, (th, th_v, vt, moving, d_hat, self._boost(ok & moving, o, d_hat, vt))
+
+    def _boost(self, on: np.ndarray, o: np.ndarray, d_hat: np.ndarray, vt: np.ndarray) -> np.ndarray:
+        """The speed-up's two weights (M, 2), each in [0, 1] and ramped, not switched: how clearly
+        the target moves (it is averaged with the speed in ``_real``), and how free the robot is
+        to speed up (near the circle, no robot near: applied at once)."""
+        prm, lay = self.params, self._layout
+        if prm.speedup == 1.0 or not prm.compensate or "nearest_flag" not in lay.fields:
+            return np.zeros((len(on), 2))  # without the nearest robot's reading no speed-up is safe
+        moving = np.clip((np.hypot(vt[:, 0], vt[:, 1]) - prm.speedup_v0) / (prm.speedup_v1 - prm.speedup_v0),
+                         0.0, 1.0)
+        # flat near the circle: robots a few cm apart in radius must take the same speed-up
+        room = np.clip(2.0 - np.abs(d_hat - self.config.R) / prm.speedup_band, 0.0, 1.0)
+        near = np.where(o[:, lay["nearest_flag"]] > 0.5, o[:, lay["nearest_distance"]], np.inf)
+        room *= np.clip((near - prm.speedup_near) / prm.speedup_clear, 0.0, 1.0)
+        # it falls at once but rises only over speedup_rise s: a robot that has just reached the
+        # circle, or just left a neighbour behind, is not sped up at once
+        self.room = np.minimum(np.where(on, room, 0.0), self.room + self.config.dt / prm.speedup_rise)
+        return np.where(on[:, None], np.stack([moving, self.room], axis=-1), 0.0)
 
     def command(self, action: np.ndarray, ctx: tuple[np.ndarray, ...]) -> np.ndarray:
         """The real command (M, 2) for the inner controller's action (M, 2) on ``observe``'s
@@ -353,11 +449,18 @@ class Estimator:
         return phys
 
     def _real(self, a: np.ndarray, th: np.ndarray, th_v: np.ndarray, vt: np.ndarray,
-              moving: np.ndarray) -> np.ndarray:
+              moving: np.ndarray, d_hat: np.ndarray, boost: np.ndarray) -> np.ndarray:
         """The real (v, ω) that realises the virtual action ``a`` (module docstring)."""
         if not self.params.compensate:
             return a
         dt = self.config.dt
+        # the speed-up: the slow part of the virtual speed is scaled, on an orbit of the same radius
+        # (ω' − extra/d̂), so the inner controller's own (fast) corrections keep their gain
+        prm = self.params
+        lam = dt / prm.speedup_time
+        self.v_slow = (1.0 - lam) * self.v_slow + lam * a[:, 0] * boost[:, 0]
+        extra = (prm.speedup - 1.0) * self.v_slow * boost[:, 1]
+        a = np.stack([a[:, 0] + extra, a[:, 1] - extra / np.maximum(d_hat, self.config.r0)], axis=-1)
         v_v, w_v = a[:, 0], a[:, 1]
         th_next = th_v + w_v * dt
         wx = vt[:, 0] + v_v * np.cos(th_next)
