@@ -96,7 +96,7 @@ def test_without_target_velocity_the_virtual_action_is_the_action():
     est._start(2)
     a = np.array([[2.0, -0.7], [-1.0, 0.3]])
     th = np.array([0.4, -2.0])
-    out = est._real(a, th, th, np.zeros((2, 2)), np.array([True, True]), np.full(2, 3.0), np.zeros(2))
+    out = est._real(a, th, th, np.zeros((2, 2)), np.array([True, True]), np.full(2, 3.0), np.zeros((2, 2)))
     np.testing.assert_allclose(out, a, atol=1e-12)
 
 
@@ -106,7 +106,7 @@ def test_the_real_command_heads_along_the_target_velocity_plus_the_virtual_one()
     vt = np.array([[0.3, 0.0]])
     a = np.array([[2.0, 1.0]])
     th = np.array([0.5])
-    v, w = est._real(a, th, th, vt, np.array([True]), np.array([3.0]), np.zeros(1))[0]
+    v, w = est._real(a, th, th, vt, np.array([True]), np.array([3.0]), np.zeros((1, 2)))[0]
     want = vt[0] + 2.0 * np.array([np.cos(0.5 + 0.1), np.sin(0.5 + 0.1)])
     assert v == pytest.approx(np.hypot(*want))
     assert 0.5 + w * 0.1 == pytest.approx(np.arctan2(want[1], want[0]))
@@ -117,13 +117,13 @@ def test_the_speed_up_scales_the_slow_speed_on_an_orbit_of_the_same_radius():
     est._start(1)
     vt, a, th, d = np.array([[0.3, 0.0]]), np.array([[1.5, -0.5]]), np.array([0.5]), np.array([2.9])
     est.v_slow[:] = 1.5  # the virtual speed's average has settled on the current one
-    v, w = est._real(a, th, th, vt, np.array([True]), d, np.ones(1))[0]
+    v, w = est._real(a, th, th, vt, np.array([True]), d, np.ones((1, 2)))[0]
     # the virtual robot runs at 3 × 1.5 m/s and turns by the inner's ω less the extra speed's orbit rate
     v_v, w_v = 4.5, -0.5 - 3.0 / 2.9
     want = vt[0] + v_v * np.array([np.cos(0.5 + w_v * 0.1), np.sin(0.5 + w_v * 0.1)])
     assert v == pytest.approx(np.hypot(*want))
     assert 0.5 + w * 0.1 == pytest.approx(np.arctan2(want[1], want[0]))
-    half = est._real(a, th, th, vt, np.array([True]), d, np.full(1, 0.5))[0]  # half the boost: half the extra
+    half = est._real(a, th, th, vt, np.array([True]), d, np.array([[1.0, 0.5]]))[0]  # half the boost: half the extra
     v_h = 1.5 + 0.5 * 2.0 * 1.5
     want_h = vt[0] + v_h * np.array([np.cos(0.5 + (-0.5 - 1.5 / 2.9) * 0.1), np.sin(0.5 + (-0.5 - 1.5 / 2.9) * 0.1)])
     assert half[0] == pytest.approx(np.hypot(*want_h))
@@ -132,17 +132,53 @@ def test_the_speed_up_scales_the_slow_speed_on_an_orbit_of_the_same_radius():
 def test_the_speed_up_needs_a_moving_target_the_circle_and_room():
     cfg = CFG.replace(obs_extras=("nearest",))
     est = Estimator(Recorder(cfg), cfg)
+    est._start(5)
     lay = layout_for(cfg)
-    o = np.zeros((4, lay.dim))
+    o = np.zeros((5, lay.dim))
     o[:, lay["nearest_flag"]] = 1.0
-    o[:, lay["nearest_distance"]] = [3.0, 3.0, 3.0, 0.5]
-    d_hat = np.array([3.0, 3.0, 3.5, 3.0])
-    vt = np.array([[0.3, 0.0], [0.05, 0.0], [0.3, 0.0], [0.3, 0.0]])
-    r = est._boost(np.ones(4, dtype=bool), o, d_hat, vt)
-    # all of it; a target too slow; 0.5 m off the circle (band 0.3); a robot 0.5 m away (0.15 into the ramp)
-    np.testing.assert_allclose(r, [1.0, 0.0, 0.0, 0.15])
-    assert not Estimator(Recorder(CFG), CFG)._boost(np.ones(4, dtype=bool), np.zeros((4, layout_for(CFG).dim)),
-                                                    d_hat, vt).any()  # no nearest reading: no speed-up
+    o[:, lay["nearest_distance"]] = [3.0, 3.0, 3.0, 0.5, 3.0]
+    d_hat = np.array([3.0, 3.0, 3.5, 3.0, 3.2])
+    vt = np.array([[0.3, 0.0], [0.1, 0.0], [0.3, 0.0], [0.3, 0.0], [0.3, 0.0]])
+    on = np.ones(5, dtype=bool)
+    first = est._boost(on, o, d_hat, vt)
+    np.testing.assert_allclose(first[:, 1], [0.02, 0.02, 0.0, 0.02, 0.02])  # rises by dt / speedup_rise
+    for _ in range(60):
+        r = est._boost(on, o, d_hat, vt)
+    # how clearly the target moves: 0.1 m/s is half-way from speedup_v0 to speedup_v1
+    np.testing.assert_allclose(r[:, 0], [1.0, 0.5, 1.0, 1.0, 1.0])
+    # room: all of it; all of it; 0.5 m off the circle (none beyond 2 × 0.15); a robot 0.5 m away
+    # (0.15 into its ramp); 0.2 m off (2 − 0.2/0.15 of it)
+    np.testing.assert_allclose(r[:, 1], [1.0, 1.0, 0.0, 0.15, 2.0 - 0.2 / 0.15])
+    o[0, lay["nearest_distance"]] = 0.3
+    assert est._boost(on, o, d_hat, vt)[0, 1] == 0.0  # a robot too near: none, at once
+    assert not est._boost(~on, o, d_hat, vt).any()
+    bare = Estimator(Recorder(CFG), CFG)
+    bare._start(5)
+    assert not bare._boost(on, np.zeros((5, layout_for(CFG).dim)), d_hat, vt).any()  # no nearest reading
+
+
+def test_the_readings_noise_is_measured_from_second_differences():
+    noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.0})
+    est = Estimator(Recorder(noisy), noisy)
+    _roll(noisy, est, 300, B=8)
+    np.testing.assert_allclose(np.sqrt(np.median(est.meas_var, axis=0)), [0.03, 0.02], rtol=0.25)
+    exact = Estimator(Recorder(CFG), CFG)
+    _roll(CFG, exact, 300, B=8)
+    # exact readings: the prior (sigma_d, sigma_alpha = 0.1) has decayed to almost nothing
+    assert np.sqrt(np.median(exact.meas_var, axis=0)).max() < 0.01
+
+
+@pytest.mark.parametrize("world, detected", [({"actuator_noise": {"v": 0.1, "omega": 0.1}}, True),
+                                             ({}, False),
+                                             ({"sensor_noise": {"d": 0.03, "alpha": 0.03, "psi": 0.03}}, False)])
+def test_actuation_noise_is_detected_only_where_there_is_some(world, detected):
+    cfg = CFG.replace(**world)
+    est = Estimator(Recorder(cfg), cfg)
+    _roll(cfg, est, 300, B=8)
+    if detected:
+        assert est.odo_on.mean() > 0.5
+    else:
+        assert not est.odo_on.any()
 
 
 def test_reset_restarts_and_evaluate_resets_every_batch():
@@ -170,6 +206,14 @@ def test_bad_input_names_the_value():
         Estimator(pol, CFG, psi_gain=0.0)
     with pytest.raises(ValueError, match="compensate"):
         Estimator(pol, CFG, compensate="yes")
+    with pytest.raises(ValueError, match="speedup"):
+        Estimator(pol, CFG, speedup=0.5)
+    with pytest.raises(ValueError, match="odo_nis"):
+        Estimator(pol, CFG, odo_nis=1.5)
+    with pytest.raises(ValueError, match="speedup_v1"):
+        Estimator(pol, CFG, speedup_v0=0.2, speedup_v1=0.1)
+    with pytest.raises(ValueError, match="meas_noise_time"):
+        Estimator(pol, CFG, meas_noise_time=-1.0)
     with pytest.raises(ValueError, match="bogus"):
         Estimator(pol, CFG, bogus=1.0)
     with pytest.raises(ValueError, match="either"):

@@ -10,8 +10,20 @@ and its own commands only (nothing global, nothing from another robot):
 * **the target's position and velocity** in that frame: a linear Kalman filter with a
   constant-velocity model (white acceleration). Each fresh reading (d̃_i0, α̃_i0) is turned into
   a point of the odometry frame, with the reading's covariance rotated from polar form (σ_d
-  radially, d·σ_α across), ``sigma_d`` and ``sigma_alpha`` being the noise levels the filter
-  *assumes* (design parameters, not the world's σ, which a robot does not know). The
+  radially, d·σ_α across). The robot does not know the world's σ: it *measures* it from its own
+  readings — the second difference z_k − 2z_{k−1} + z_{k−2} of three consecutive target points
+  (odometry frame) of a target moving steadily is white noise's alone (variance 6σ²), split into
+  its radial part (σ_d²) and its part across the line of sight (d²σ_α²), averaged over
+  ``meas_noise_time`` s from ``sigma_d`` and ``sigma_alpha`` as the prior and kept between
+  ``sigma_min`` and them (``meas_noise_time`` = 0: the filter assumes ``sigma_d``, ``sigma_alpha``).
+  **Actuation noise** (the applied (v, ω) off the commanded one by a relative σ) moves the robot's
+  true pose off its dead reckoning; re-anchored at the estimate, each step's error is a white step
+  of the target's position in the odometry frame — σ_v·|v|·dt along the heading, d·σ_ω·|ω|·dt
+  across the line of sight — which the filter adds (``odo_v``, ``odo_omega``) once the mean NIS
+  over ``odo_time`` s exceeds ``odo_nis``: exact readings of a target that the dead reckoning
+  makes wander are inconsistent with the filter's tiny process noise, noisy readings of a still
+  one are not. The detection is latched for the episode: assumed everywhere, this noise would stop
+  the filter averaging sensor noise away (σ = 0.03: 100 % → 0 % success, README's log). The
   acceleration density is ``accel`` while the filter is consistent and grows up to
   ``accel_max`` as accel·(NIS̄/2)^``accel_power`` when it is not, NIS̄ being the mean (over
   ``accel_time`` s) normalised innovation squared, 2 for a consistent 2-D reading: a small value
@@ -44,6 +56,22 @@ as the virtual robot's: the real command turns the heading, within one step, to 
 v̂_T + v'·e(θ' + ω'·dt) and sets the speed to its length (signed as v'). With v̂_T = 0 this is the
 inner action itself, and so is a command whose real velocity would be (nearly) zero. Off with
 ``compensate=False``.
+
+**Speed-up around a moving target** (``speedup`` = k, default 4; 1: off; only with
+compensation and the ``"nearest"`` group). A target whose velocity turns between two control
+instants (a random walk, an evasive target) turns the robot's velocity relative to it by about
+|Δv_T|/v: at the learned law's orbit speed (about 1.5 m/s) and dt = 0.1 s that alone takes θ_e in
+the target's frame past 0.05 in most 5 s windows, whatever the controller does at its instants.
+So the virtual action is sped up on an orbit of the same radius: v' + e, ω' − e/d̂ with
+e = (k − 1)·v̄'·w_room, v̄' the average over ``speedup_time`` s of v'·w_moving. Only this slow part
+is scaled, so the inner controller's own (fast) corrections, its spacing feedback among them, keep
+their gain (scaling the whole action by 2 already made the formation oscillate: README's log).
+w_moving ramps from 0 to 1 as |v̂_T| goes from ``speedup_v0`` to ``speedup_v1``; w_room is 1 within
+``speedup_band`` of the circle and 0 beyond twice that, times a ramp from 0 at ``speedup_near`` to
+1 at ``speedup_near`` + ``speedup_clear`` in the nearest robot's distance, and may fall at once but
+rise only over ``speedup_rise`` s (the extra speed is added after the inner controller, and after
+any safety filter inside it, so it is withheld wherever a robot is not settled or has a robot
+near).
 
 The estimator reads and returns the inner controller's own observation layout (``self.config``
 is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
