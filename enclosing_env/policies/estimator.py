@@ -57,7 +57,7 @@ v̂_T + v'·e(θ' + ω'·dt) and sets the speed to its length (signed as v'). Wi
 inner action itself, and so is a command whose real velocity would be (nearly) zero. Off with
 ``compensate=False``.
 
-**Speed-up around a moving target** (``speedup`` = k, default 4; 1: off; only with
+**Speed-up around a moving target** (``speedup`` = k, default 3.5; 1: off; only with
 compensation and the ``"nearest"`` group). A target whose velocity turns between two control
 instants (a random walk, an evasive target) turns the robot's velocity relative to it by about
 |Δv_T|/v: at the learned law's orbit speed (about 1.5 m/s) and dt = 0.1 s that alone takes θ_e in
@@ -120,7 +120,7 @@ class EstimatorParams:
     odo_omega: float = 0.1        # … of the applied ω
     odo_nis: float = 4.0          # the long mean NIS above which actuation noise is detected (latched)
     odo_time: float = 10.0        # averaging time of that NIS (s)
-    speedup: float = 4.0          # orbit-speed factor around a moving target (1: off)
+    speedup: float = 3.5          # orbit-speed factor around a moving target (1: off)
     speedup_time: float = 2.0     # averaging time (s) of the virtual speed that is scaled
     speedup_band: float = 0.15    # full speed-up within |d̂ − R| <= this (m), none beyond twice it
     speedup_near: float = 0.35    # nearest robot at or within this distance (m): no speed-up …
