@@ -207,6 +207,6 @@ def plot(rows: Sequence[Mapping[str, Any]], path: Any) -> Any:
         ax.set_ylabel("steady max|y_e| (m)")
         ax.set_yscale("log")
     axs[0, 0].legend(fontsize=7, loc="lower left")
-    axs[0, 1].legend(fontsize=6, loc="upper right", ncol=2)
+    axs[0, 1].legend(fontsize=6, loc="center right", ncol=2)
     fig.suptitle("Robustness: success and steady radial error against noise and target speed")
     return save_figure(fig, path, dpi=120)
