@@ -138,7 +138,7 @@ def test_the_speed_up_needs_a_moving_target_the_circle_and_room():
     o[:, lay["nearest_flag"]] = 1.0
     o[:, lay["nearest_distance"]] = [3.0, 3.0, 3.0, 0.5, 3.0]
     d_hat = np.array([3.0, 3.0, 3.5, 3.0, 3.2])
-    vt = np.array([[0.3, 0.0], [0.1, 0.0], [0.3, 0.0], [0.3, 0.0], [0.3, 0.0]])
+    vt = np.array([0.3, 0.1, 0.3, 0.3, 0.3])  # the estimated target speeds (m/s)
     on = np.ones(5, dtype=bool)
     first = est._boost(on, o, d_hat, vt)
     np.testing.assert_allclose(first[:, 1], [0.02, 0.02, 0.0, 0.02, 0.02])  # rises by dt / speedup_rise

@@ -184,6 +184,17 @@ _BEARINGS = (("alpha_target", "target_sensed"), ("relay_bearing", "relay_flag"),
              ("behind_bearing", "has_neighbour"))
 
 
+def _second_difference(z: np.ndarray, hist: np.ndarray) -> np.ndarray:
+    """z_k − 2z_{k−1} + z_{k−2} for readings z (M, 2) and ``hist`` (M, 2, 2), the last two (newest
+    first): white noise of variance σ² gives 6σ², a smooth signal almost nothing."""
+    return z - 2.0 * hist[:, 0] + hist[:, 1]
+
+
+def _push(hist: np.ndarray, z: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """``hist`` with ``z`` as its newest reading where ``where``."""
+    return np.where(where[:, None, None], np.stack([z, hist[:, 0]], axis=1), hist)
+
+
 class Estimator:
     """``inner`` (any controller reading ``config``'s observations) behind the estimator of the
     module docstring. ``params`` (an ``EstimatorParams`` or its fields as keywords)."""
@@ -340,14 +351,12 @@ class Estimator:
         target points z (odometry frame) of a target that moves steadily is white noise's only
         (variance 6σ²), split into its radial part (σ_d²) and its part across the line of sight
         (d²σ_α²). Averaged over ``meas_noise_time`` s, from the assumed σ as the prior."""
-        lam = self.config.dt / self.params.meas_noise_time
-        d2 = z - 2.0 * self.z_hist[:, 0] + self.z_hist[:, 1]
-        radial = d2[:, 0] * cb + d2[:, 1] * sb
-        across = (-d2[:, 0] * sb + d2[:, 1] * cb) / np.maximum(d, _D_FLOOR)
-        use = fresh & (self.z_count >= 2)
-        sample = np.stack([radial, across], axis=-1) ** 2 / 6.0
-        self.meas_var = np.where(use[:, None], (1.0 - lam) * self.meas_var + lam * sample, self.meas_var)
-        self.z_hist = np.where(fresh[:, None, None], np.stack([z, self.z_hist[:, 0]], axis=1), self.z_hist)
+        d2 = _second_difference(z, self.z_hist)
+        polar = np.stack([d2[:, 0] * cb + d2[:, 1] * sb, (-d2[:, 0] * sb + d2[:, 1] * cb) / np.maximum(d, _D_FLOOR)],
+                         axis=-1)
+        use, lam = fresh & (self.z_count >= 2), self.config.dt / self.params.meas_noise_time
+        self.meas_var = np.where(use[:, None], (1.0 - lam) * self.meas_var + lam * (polar ** 2 / 6.0), self.meas_var)
+        self.z_hist = _push(self.z_hist, z, fresh)
         self.z_count = np.where(fresh, self.z_count + 1, 0)
 
     def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray, own_rate: np.ndarray) -> np.ndarray:
@@ -367,11 +376,10 @@ class Estimator:
         # 6σ², of a smooth gap almost none. Only across three readings with no restart in between.
         track = has & ~restart
         second = track & (self.psi_count >= 2)
-        lam = dt / prm.psi_noise_time
-        d2 = gaps - 2.0 * self.psi_z[:, 0] + self.psi_z[:, 1]
+        lam, d2 = dt / prm.psi_noise_time, _second_difference(gaps, self.psi_z)
         self.psi_var = np.where(second[:, None], (1.0 - lam) * self.psi_var + lam * d2 ** 2 / 6.0, self.psi_var)
         self.psi_count = np.where(track, self.psi_count + 1, np.where(has, 1, 0))
-        self.psi_z = np.where(has[:, None, None], np.stack([gaps, self.psi_z[:, 0]], axis=1), self.psi_z)
+        self.psi_z = _push(self.psi_z, gaps, has)
         if prm.psi_noise_ref > 0.0:
             g = np.clip(prm.psi_noise_ref ** 2 / np.maximum(self.psi_var, 1e-300), prm.psi_gain_min, prm.psi_gain)
         else:
@@ -417,7 +425,8 @@ class Estimator:
         vt = self.x[:, 2:] if self.params.compensate else np.zeros((M, 2))
         ux = np.cos(th) - np.divide(vt[:, 0], v_prev, out=np.zeros(M), where=v_prev != 0.0)
         uy = np.sin(th) - np.divide(vt[:, 1], v_prev, out=np.zeros(M), where=v_prev != 0.0)
-        moving = ok & (np.abs(v_prev) > 2.0 * np.hypot(vt[:, 0], vt[:, 1]))
+        speed_t = np.hypot(vt[:, 0], vt[:, 1])
+        moving = ok & (np.abs(v_prev) > 2.0 * speed_t)
         th_v = np.where(moving, np.arctan2(uy, ux), th)
         turn = wrap_angle(th - th_v)  # bearings from θ' = bearings from θ + (θ − θ')
         out = o.copy()
@@ -449,17 +458,16 @@ class Estimator:
             out[:, lay["d_target_rate"]] = np.where(ok, (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe, 0.0)
             out[:, lay["alpha_target_rate"]] = np.where(
                 ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
-        return out, (th, th_v, vt, moving, d_hat, self._boost(ok & moving, o, d_hat, vt))
+        return out, (th, th_v, vt, moving, d_hat, self._boost(ok & moving, o, d_hat, speed_t))
 
-    def _boost(self, on: np.ndarray, o: np.ndarray, d_hat: np.ndarray, vt: np.ndarray) -> np.ndarray:
+    def _boost(self, on: np.ndarray, o: np.ndarray, d_hat: np.ndarray, speed_t: np.ndarray) -> np.ndarray:
         """The speed-up's two weights (M, 2), each in [0, 1] and ramped, not switched: how clearly
         the target moves (it is averaged with the speed in ``_real``), and how free the robot is
         to speed up (near the circle, no robot near: applied at once)."""
         prm, lay = self.params, self._layout
         if prm.speedup == 1.0 or not prm.compensate or "nearest_flag" not in lay.fields:
             return np.zeros((len(on), 2))  # without the nearest robot's reading no speed-up is safe
-        moving = np.clip((np.hypot(vt[:, 0], vt[:, 1]) - prm.speedup_v0) / (prm.speedup_v1 - prm.speedup_v0),
-                         0.0, 1.0)
+        moving = np.clip((speed_t - prm.speedup_v0) / (prm.speedup_v1 - prm.speedup_v0), 0.0, 1.0)
         # flat near the circle: robots a few cm apart in radius must take the same speed-up
         room = np.clip(2.0 - np.abs(d_hat - self.config.R) / prm.speedup_band, 0.0, 1.0)
         near = np.where(o[:, lay["nearest_flag"]] > 0.5, o[:, lay["nearest_distance"]], np.inf)
