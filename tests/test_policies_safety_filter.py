@@ -99,3 +99,165 @@ def test_filtered_law_keeps_robots_apart_at_physics_resolution():
     safe = summarize(evaluate(flt, flt.config, 12, seed=3, batch_size=12))
     assert safe["min_distance_min"] > plain["min_distance_min"]
     assert safe["min_distance_min"] > 0.1
+
+
+def _arc_min_distance(a, px, py):
+    t = np.linspace(0, 0.1, 200)[1:]
+    v, w = a
+    x = v * t if abs(w) < 1e-9 else v * np.sin(w * t) / w
+    y = 0 * t if abs(w) < 1e-9 else v * (1 - np.cos(w * t)) / w
+    return np.hypot(x - px, y - py).min()
+
+
+def _queued(flt, steps=3):
+    """The robot stands still 0.4 m behind a stalled robot (read as nearest for ``steps``
+    instants), then a third robot comes 0.3 m behind it and becomes the nearest reading."""
+    for _ in range(steps):
+        flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0))
+    return flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi))[0]
+
+
+class Switch(Constant):
+    """Stands still until told to go."""
+
+    go = False
+
+    def act(self, obs):
+        a = super().act(obs)
+        return a if self.go else a * 0.0
+
+
+def test_a_remembered_still_robot_is_avoided_when_another_robot_is_nearer():
+    inner = Switch(3.0, 0.0, layout_for(CFG).dim)
+    flt = SafetyFilter(inner, CFG, d_min=0.35)
+    for _ in range(3):
+        flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0))
+    inner.go = True
+    a = flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi))[0]
+    assert _arc_min_distance(a, 0.4, 0.0) >= 0.35 - 1e-6  # 3 m/s straight on would leave 0.1 m
+    # without the memory the robot drives at the stalled robot it can no longer read
+    inner.go = False
+    off = SafetyFilter(inner, CFG, d_min=0.35, remember=0.0)
+    for _ in range(3):
+        off.act(_obs(off, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0))
+    inner.go = True
+    b = off.act(_obs(off, nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi))[0]
+    np.testing.assert_allclose(b, [3.0, 0.0])
+
+
+def test_memory_follows_the_robots_own_motion():
+    # the robot drives 0.1 m/step straight at a still robot 1.0 m ahead: each reading, moved by the
+    # dead reckoning, is the same point, so it is remembered; then a robot 0.5 m behind is nearer
+    inner = Constant(1.0, 0.0, layout_for(CFG).dim)
+    flt = SafetyFilter(inner, CFG, d_min=0.35)
+    for k in range(3):
+        flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.9 - 0.1 * k, nearest_bearing=0.0))
+    assert flt.mem_on.sum() == 1
+    np.testing.assert_allclose(flt.mem[0, flt.mem_on[0]], [[0.9, 0.0]], atol=1e-12)
+    assert flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.5, nearest_bearing=np.pi)).tolist() == [[1.0, 0.0]]
+    # 0.5 m ahead after that step: 1 m/s keeps it at 0.4 ≥ d_min; the next one would not
+    assert _arc_min_distance(flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.45,
+                                          nearest_bearing=np.pi))[0], 0.5, 0.0) >= 0.35 - 1e-6
+
+
+@pytest.mark.parametrize("reading", [
+    dict(nearest_flag=1.0, nearest_distance=0.6, nearest_bearing=np.pi),   # nearest is farther: gone
+    dict(nearest_flag=0.0, nearest_distance=0.0, nearest_bearing=0.0),      # nobody sensed
+    dict(nearest_flag=1.0, nearest_distance=0.5, nearest_bearing=0.0),     # it moved away (matched)
+])
+def test_a_remembered_robot_is_forgotten_when_the_readings_contradict_it(reading):
+    flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
+    for _ in range(3):
+        flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0))
+    assert flt.mem_on.any()
+    flt.act(_obs(flt, **reading))
+    assert not flt.mem_on.any()
+
+
+def test_a_moving_reading_is_not_remembered_and_a_far_one_is_dropped():
+    flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
+    for k in range(4):  # the nearest robot moves 5 cm per step (> still_tol)
+        flt.act(_obs(flt, nearest_flag=1.0, nearest_distance=0.4 + 0.05 * k, nearest_bearing=0.0))
+    assert not flt.mem_on.any()
+    near = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG, remember=0.3)
+    for _ in range(3):  # still, but beyond the memory radius
+        near.act(_obs(near, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0))
+    assert not near.mem_on.any()
+
+
+def test_the_gaps_vouch_for_a_remembered_robot():
+    # the robot on the circle (target 3 m to its right, heading clockwise); a still robot 0.4 m
+    # dead ahead lies 0.133 rad clockwise around the target
+    on_circle = dict(d_target=3.0, alpha_target=-np.pi / 2, nearest_flag=1.0, nearest_distance=0.4,
+                     nearest_bearing=0.0, has_neighbour=1.0, psi_minus=np.pi)
+    at = 2.0 * np.arctan(0.2 / 3.0)  # its angle around the target (as seen from the target)
+    behind = dict(nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi)
+    cases = [(at, True), (1.5, True), (0.5 * at, False)]  # a neighbour; inside a gap; beyond the neighbour
+    for psi_plus, kept in cases:
+        flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
+        for _ in range(3):
+            flt.act(_obs(flt, **on_circle, psi_plus=psi_plus))
+        assert flt.mem_on.any() == kept, psi_plus
+        # a nearer robot behind: the remembered one stays while the gap still vouches for it
+        flt.act(_obs(flt, **{**on_circle, **behind}, psi_plus=psi_plus))
+        assert flt.mem_on.any() == kept, psi_plus
+    # the neighbour ahead left unseen (the gap ahead grew): forgotten, not a ghost
+    flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
+    for _ in range(3):
+        flt.act(_obs(flt, **on_circle, psi_plus=at))
+    flt.act(_obs(flt, **{**on_circle, **behind}, psi_plus=at + 0.3))
+    assert not flt.mem_on.any()
+
+
+def test_reset_forgets_and_an_estimator_passes_its_reset_on():
+    from enclosing_env.policies.estimator import Estimator
+
+    inner = Switch(3.0, 0.0, layout_for(CFG).dim)
+    flt = SafetyFilter(inner, CFG)
+    for _ in range(3):
+        flt.act(np.repeat(_obs(flt, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0), 2, axis=0))
+    assert flt.mem_on.any(axis=1).all()
+    flt.reset(np.array([0]))
+    assert flt.mem_on.any(axis=1).tolist() == [False, True]
+    est = Estimator(flt, flt.config)
+    est.reset()
+    assert flt._m is None
+    inner.go = True
+    # a fresh episode: the same readings give the same action as a fresh filter's
+    fresh = SafetyFilter(inner, CFG)
+    o = _obs(flt, nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi)
+    np.testing.assert_array_equal(flt.act(o), fresh.act(o))
+
+
+def test_memory_parameters_are_checked():
+    inner = Constant(1.0, 0.0, layout_for(CFG).dim)
+    for name in ("remember", "still_tol"):
+        with pytest.raises(ValueError, match=name):
+            SafetyFilter(inner, CFG, **{name: -0.1})
+    assert SafetyFilter(inner, CFG, remember=0.5).params()["remember"] == 0.5
+
+
+class Forward:
+    def __init__(self, v):
+        self.v = v
+
+    def act(self, obs):
+        a = np.zeros(obs.shape[:-1] + (2,))
+        a[..., 0] = self.v
+        return a
+
+
+@pytest.mark.parametrize("remember", [0.0, 1.0])
+def test_a_queue_behind_a_detected_stalled_robot_at_physics_resolution(remember):
+    # robot 0 stalls at once; robot 1, 0.45 m behind it, stops short of it; robot 2 arrives from
+    # 1.5 m further back at 3 m/s and stops just behind robot 1, nearer to it than robot 0 is
+    cfg = EnclosingConfig(dt=0.1, physics_dt=0.01, max_time=4.0, n_agents=3, init="given", obs_mode="rl",
+                          action_scale=(3.0, 5.0),
+                          initial_state=((0.0, 2.0, 0.0), (-0.45, 2.0, 0.0), (-1.95, 2.0, 0.0)),
+                          failures={"mode": "stall", "count": 1, "time": 0.0, "robots": (0,), "detect": True})
+    flt = SafetyFilter(Forward(3.0), cfg, remember=remember)
+    res = summarize(evaluate(flt, flt.config, 1, seed=0, batch_size=1))
+    if remember:
+        assert res["min_distance_min"] >= 0.35 - 1e-9
+    else:  # the queued robot forgets the stalled one and is pushed into it
+        assert res["min_distance_min"] < 0.1

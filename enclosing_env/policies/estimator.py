@@ -223,7 +223,11 @@ class Estimator:
     # ----------------------------------------------------------------- state
     def reset(self, rows: np.ndarray | None = None) -> None:
         """Forget every robot's estimates (the next ``act`` starts a new episode), or only those of
-        ``rows`` (an index or mask into the flattened robots: their episodes restart)."""
+        ``rows`` (an index or mask into the flattened robots: their episodes restart). Passed on to
+        the inner controller when it has a ``reset`` (a ``SafetyFilter`` with memory)."""
+        inner_reset = getattr(self.inner, "reset", None)
+        if callable(inner_reset):
+            inner_reset(rows)
         if rows is None or self._n is None:
             self._n = None
             return

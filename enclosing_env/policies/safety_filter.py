@@ -21,6 +21,39 @@ The filter applies the safe candidate closest to the inner action (cost |Δv|/v�
 |Δω|/ω̄); standing still is always safe (no distance changes), so one always exists. The inner
 action is kept whenever it is safe.
 
+**Memory of still robots** (``remember`` > 0, the default: the radius, m; 0: off). The reading
+names only the nearest robot, so a robot queued behind a stalled one forgets the stalled robot as
+soon as a third robot comes nearer from behind, and drives into it (every near collision around
+a detected stalled robot went so: README's log). So each robot keeps, in its own odometry frame
+(dead-reckoned from the actions the filter applies, saturated to (v̄, ω̄)), up to
+``MEMORY_SLOTS`` robots it has read as *still* (a nearest reading whose point moved less than
+``still_tol`` since the previous instant), each as long as the neighbour gaps vouch for it in
+the way they did when it was read:
+
+* *inside a gap* — its clockwise angle around the target, from the robot, is less than
+  min(ψ⁺ − ``MEMBER_MARGIN``, ψ⁺/2) (counter-clockwise: the same with ψ⁻), or the robot has no
+  neighbour: no team member, so a failed robot the others have detected. It stays inside;
+* *a neighbour* — its angle is where ψ⁺ or ψ⁻ ends (to min(``MEMBER_MARGIN``, a quarter of the
+  gap)): a stalled robot nobody detected, or a team member waiting. A neighbour that leaves moves
+  its gap, and is forgotten; remembered for longer, it would be a ghost that holds the robot for
+  ever (tried: two robots waiting for each other and a ghost deadlocked the ideal world);
+* a still robot beyond a neighbour is not remembered (the gaps cannot vouch for it).
+
+The bounds are loose enough for gaps an ``Estimator`` has smoothed. A remembered robot is one
+more obstacle of the same test (its distance kept at least min(``d_min``, its current
+distance)); a new one takes a free slot, else the farthest if that is farther. It is forgotten
+too when
+
+* the nearest reading falls within ``MATCH`` of it and has moved (the robot there is moving: the
+  reading itself is the obstacle then), or
+* the nearest reading is farther than it by more than ``still_tol`` (nothing is there any more),
+  or no robot is sensed at all, or
+* it is farther than ``remember`` from the robot.
+
+The filter is then stateful: call ``reset()`` when an episode starts (``evaluation.evaluate``
+does; an ``Estimator`` around it passes its own ``reset`` on). Inside an ``Estimator`` the filter
+sees the world from the target's frame; with the target at rest that is the world.
+
 This is a heuristic on measured (possibly noisy) distances, for the nearest robot only, with the
 other robot's motion unknown (``d_min`` must cover what the other robot can close in one period):
 not a certificate. Its effect is measured at physics resolution by ``evaluation.evaluate``
@@ -34,11 +67,20 @@ from typing import Any
 import numpy as np
 
 from ..core.config import OBS_EXTRAS, EnclosingConfig
+from ..core.dynamics import unicycle_step
 from ..core.observation import layout_for
 from ._common import check_param
 
-#: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight).
-FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3)
+#: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
+#: memory radius (m), still tolerance (m)).
+FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3,
+                                         remember=1.0, still_tol=0.02)
+#: How many still robots each robot remembers.
+MEMORY_SLOTS = 3
+#: A nearest reading within this distance (m) of a remembered robot is that robot.
+MATCH = 0.1
+#: How far (rad) inside a neighbour gap a robot must be to be no team member.
+MEMBER_MARGIN = 0.05
 #: Speed fractions of the candidates (the inner speed times each).
 SPEED_SCALES: tuple[float, ...] = (1.0, 0.75, 0.5, 0.25, 0.0)
 
@@ -51,6 +93,32 @@ def filter_config(config: EnclosingConfig) -> EnclosingConfig:
     return config.replace(obs_extras=extras)
 
 
+def _around(f: dict[str, np.ndarray], px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """The clockwise angle around the target from the robot to the point (px, py) of its own frame
+    (broadcast over the trailing axes of px, py), in [0, 2π)."""
+    dt_, at = f["d_target"], f["alpha_target"]
+    tx, ty = dt_ * np.cos(at), dt_ * np.sin(at)
+    own = np.arctan2(-ty, -tx)
+    extra = px.ndim - dt_.ndim
+    tx, ty, own = (a.reshape(a.shape + (1,) * extra) for a in (tx, ty, own))
+    return np.mod(own - np.arctan2(py - ty, px - tx), 2.0 * np.pi)
+
+
+def _gap_status(f: dict[str, np.ndarray], ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For robots at clockwise angles ``ahead`` around the target (module docstring): whether each
+    lies inside a neighbour gap (no team member) and whether it is where a gap ends (a neighbour,
+    to ``MEMBER_MARGIN`` or a quarter of the gap). Without the target sensed: neither."""
+    extra = ahead.ndim - f["psi_plus"].ndim
+    pm, pp, has, sensed = (f[k].reshape(f[k].shape + (1,) * extra)
+                           for k in ("psi_minus", "psi_plus", "has_neighbour", "target_sensed"))
+    has, sensed = has > 0.5, sensed > 0.5
+    behind = 2.0 * np.pi - ahead
+    inside = (ahead < np.minimum(pp - MEMBER_MARGIN, 0.5 * pp)) | (behind < np.minimum(pm - MEMBER_MARGIN, 0.5 * pm))
+    at_end = (np.abs(ahead - pp) <= np.minimum(MEMBER_MARGIN, 0.25 * pp)) | \
+        (np.abs(behind - pm) <= np.minimum(MEMBER_MARGIN, 0.25 * pm))
+    return sensed & (~has | inside), sensed & has & at_end
+
+
 class SafetyFilter:
     """``inner`` (reading ``inner_config``'s observations) followed by the barriers of the module
     docstring. ``self.config`` is the configuration to evaluate it in (``inner_config`` plus the
@@ -61,7 +129,8 @@ class SafetyFilter:
     def __init__(self, inner: Any, inner_config: EnclosingConfig, *, d_min: float = FILTER_DEFAULTS["d_min"],
                  z0_margin: float = FILTER_DEFAULTS["z0_margin"], d0_margin: float = FILTER_DEFAULTS["d0_margin"],
                  turn: float = FILTER_DEFAULTS["turn"], samples: int = int(FILTER_DEFAULTS["samples"]),
-                 w_cost: float = FILTER_DEFAULTS["w_cost"]) -> None:
+                 w_cost: float = FILTER_DEFAULTS["w_cost"], remember: float = FILTER_DEFAULTS["remember"],
+                 still_tol: float = FILTER_DEFAULTS["still_tol"]) -> None:
         if not callable(getattr(inner, "act", None)):
             raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
         if not isinstance(inner_config, EnclosingConfig):
@@ -73,6 +142,8 @@ class SafetyFilter:
         self.d0_margin = check_param("d0_margin", d0_margin, low=0.0)
         self.turn = check_param("turn", turn, low=0.0, high=1.0)
         self.w_cost = check_param("w_cost", w_cost, low=0.0)
+        self.remember = check_param("remember", remember, low=0.0)
+        self.still_tol = check_param("still_tol", still_tol, low=0.0)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= 1000:
             raise ValueError(f"samples={samples!r} is invalid: must be an integer in [1, 1000]")
         self.samples = int(samples)
@@ -83,14 +154,90 @@ class SafetyFilter:
         self._dim = outer.dim
         self._inner_idx = np.array([outer[f] for f in own.fields])
         self._f = {k: outer[k] for k in ("target_sensed", "d_target", "alpha_target", "nearest_flag",
-                                         "nearest_distance", "nearest_bearing")}
+                                         "nearest_distance", "nearest_bearing", "has_neighbour",
+                                         "psi_minus", "psi_plus")}
         scale = inner_config.action_scale or (inner_config.v_max, inner_config.omega_max)
         self._v_bound, self._w_bound = float(scale[0]), float(scale[1])
         self._t = inner_config.dt * np.arange(1, self.samples + 1) / self.samples
+        self._bound = np.array([inner_config.v_max, inner_config.omega_max], dtype=np.float64)
+        self._m: int | None = None
 
     def params(self) -> dict[str, float]:
         return dict(d_min=self.d_min, z0_margin=self.z0_margin, d0_margin=self.d0_margin, turn=self.turn,
-                    samples=self.samples, w_cost=self.w_cost)
+                    samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol)
+
+    # ----------------------------------------------------------------- memory
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        """Forget every robot's memory (the next ``act`` starts a new episode), or only that of
+        ``rows`` (an index or mask into the flattened robots). Passed on to the inner controller."""
+        inner_reset = getattr(self.inner, "reset", None)
+        if callable(inner_reset):
+            inner_reset(rows)
+        if rows is None or self._m is None:
+            self._m = None
+            return
+        self.pose[rows] = 0.0
+        self.applied[rows] = 0.0
+        self.mem_on[rows] = False
+        self.last_on[rows] = False
+
+    def _start(self, M: int) -> None:
+        self._m = M
+        self.pose = np.zeros((M, 3))                       # odometry: (x, y, θ) from the episode's start
+        self.applied = np.zeros((M, 2))                    # the action of the previous instant (saturated)
+        self.mem = np.zeros((M, MEMORY_SLOTS, 2))          # remembered still robots (odometry frame)
+        self.mem_on = np.zeros((M, MEMORY_SLOTS), dtype=bool)
+        self.mem_member = np.zeros((M, MEMORY_SLOTS), dtype=bool)  # remembered as a neighbour
+        self.last = np.zeros((M, 2))                       # the previous nearest reading's point
+        self.last_on = np.zeros(M, dtype=bool)
+
+    def _remembered(self, nn: np.ndarray, dn: np.ndarray, bn: np.ndarray,
+                    f: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Move the odometry on, update the memory with this instant's nearest reading (module
+        docstring) and return the remembered robots to avoid besides the reading: (M, S, 2)
+        positions in the robot's frame (x ahead, y left) and (M, S) which slots count. ``f``: the
+        observation's fields by name."""
+        M = len(dn)
+        if self._m != M:
+            self._start(M)
+        else:
+            self.pose = unicycle_step(self.pose, self.applied, self.inner_config.dt)
+        x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
+        z = np.stack([x + dn * np.cos(th + bn), y + dn * np.sin(th + bn)], axis=-1)
+        still = nn & self.last_on & (np.hypot(*(z - self.last).T) < self.still_tol)
+        inside, neighbour = _gap_status(f, _around(f, dn * np.cos(bn), dn * np.sin(bn)))
+        known = nn & (inside | neighbour)  # a robot the gaps can vouch for while it is not read
+        gap = np.hypot(*(self.mem - z[:, None]).transpose(2, 0, 1))              # (M, S)
+        own = np.hypot(*(self.mem - self.pose[:, None, :2]).transpose(2, 0, 1))  # (M, S)
+        match = self.mem_on & nn[:, None] & (gap < MATCH)
+        keep = self.mem_on & nn[:, None] & (own >= dn[:, None] - self.still_tol) & (own <= self.remember)
+        # still vouched for as what it was remembered as: a failed robot inside a gap, or a
+        # neighbour where its gap ends (a neighbour that leaves changes its gap)
+        in_gap, at_end = _gap_status(f, _around(f, *self._local(self.mem)))
+        keep &= np.where(self.mem_member, at_end, in_gap)
+        keep &= ~(match & ~still[:, None])
+        # a still reading the gaps vouch for refreshes the slot it matches; otherwise it takes a free slot,
+        # else the farthest one if that is farther than it
+        hit = match & (still & known)[:, None]
+        self.mem = np.where(hit[..., None], z[:, None], self.mem)
+        self.mem_member = np.where(hit, (neighbour & ~inside)[:, None], self.mem_member)
+        slot = np.argmax(np.where(keep, own, np.inf), axis=1)  # a free slot is inf
+        far = np.take_along_axis(np.where(keep, own, np.inf), slot[:, None], axis=1)[:, 0]
+        rows = np.flatnonzero(still & known & ~hit.any(axis=1) & (far > dn))
+        self.mem[rows, slot[rows]] = z[rows]
+        self.mem_member[rows, slot[rows]] = (neighbour & ~inside)[rows]
+        keep[rows, slot[rows]] = True
+        self.mem_on = keep
+        self.last, self.last_on = z, nn
+        # the slot the reading itself is (matched) is the reading's obstacle
+        gap = np.hypot(*(self.mem - z[:, None]).transpose(2, 0, 1))
+        return np.stack(self._local(self.mem), axis=-1), self.mem_on & ~(nn[:, None] & (gap < MATCH))
+
+    def _local(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points (M, S, 2) of the odometry frame in the robot's frame: (x ahead, y left), each (M, S)."""
+        rel = pts - self.pose[:, None, :2]
+        c, s_ = np.cos(self.pose[:, 2])[:, None], np.sin(self.pose[:, 2])[:, None]
+        return c * rel[..., 0] + s_ * rel[..., 1], -s_ * rel[..., 0] + c * rel[..., 1]
 
     def _arcs(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (x ahead, y left) along the arcs of (v, ω) (shape (N, C)) at the sample
@@ -125,6 +272,13 @@ class SafetyFilter:
         ox, oy = (dn * np.cos(bn))[:, None, None], (dn * np.sin(bn))[:, None, None]
         dist_n = np.hypot(x - ox, y - oy).min(axis=-1)
         ok &= ~nn[:, None] | (dist_n >= np.minimum(self.d_min, dn)[:, None] - 1e-9)
+        if self.remember > 0.0:
+            pts, use = self._remembered(nn, dn, bn, f)
+            for j in range(MEMORY_SLOTS):
+                px, py = pts[:, j, 0][:, None, None], pts[:, j, 1][:, None, None]
+                now = np.hypot(pts[:, j, 0], pts[:, j, 1])
+                dist_j = np.hypot(x - px, y - py).min(axis=-1)
+                ok &= ~use[:, j, None] | (dist_j >= np.minimum(self.d_min, now)[:, None] - 1e-9)
         sensed = f["target_sensed"] > 0.5
         dt_, at = f["d_target"], f["alpha_target"]
         tx, ty = (dt_ * np.cos(at))[:, None, None], (dt_ * np.sin(at))[:, None, None]
@@ -138,7 +292,9 @@ class SafetyFilter:
         pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
         rows = np.arange(len(pick))
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
+        if self.remember > 0.0:
+            self.applied = np.clip(out, -self._bound, self._bound)
         return out.reshape(lead + (2,))
 
 
-__all__ = ["FILTER_DEFAULTS", "SPEED_SCALES", "SafetyFilter", "filter_config"]
+__all__ = ["FILTER_DEFAULTS", "MATCH", "MEMBER_MARGIN", "MEMORY_SLOTS", "SPEED_SCALES", "SafetyFilter", "filter_config"]
