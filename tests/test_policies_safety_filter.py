@@ -185,27 +185,25 @@ def test_a_moving_reading_is_not_remembered_and_a_far_one_is_dropped():
     assert not near.mem_on.any()
 
 
-def test_the_gaps_vouch_for_a_remembered_robot():
+def test_only_a_robot_inside_a_neighbour_gap_is_remembered():
     # the robot on the circle (target 3 m to its right, heading clockwise); a still robot 0.4 m
-    # dead ahead lies 0.133 rad clockwise around the target
+    # dead ahead lies 0.133 rad clockwise around the target; the robot 0.3 m behind is the
+    # neighbour behind (ψ⁻ its angle), a team member
     on_circle = dict(d_target=3.0, alpha_target=-np.pi / 2, nearest_flag=1.0, nearest_distance=0.4,
-                     nearest_bearing=0.0, has_neighbour=1.0, psi_minus=np.pi)
-    at = 2.0 * np.arctan(0.2 / 3.0)  # its angle around the target (as seen from the target)
+                     nearest_bearing=0.0, has_neighbour=1.0, psi_minus=2.0 * np.arctan(0.15 / 3.0))
+    at = 2.0 * np.arctan(0.2 / 3.0)  # its angle around the target
     behind = dict(nearest_flag=1.0, nearest_distance=0.3, nearest_bearing=np.pi)
-    cases = [(at, True), (1.5, True), (0.5 * at, False)]  # a neighbour; inside a gap; beyond the neighbour
-    for psi_plus, kept in cases:
+    # the neighbour ahead itself; beyond the neighbour (ψ⁺ smaller); inside a gap of 1.5 rad
+    for psi_plus, kept in [(at, False), (0.5 * at, False), (1.5, True)]:
         flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
         for _ in range(3):
             flt.act(_obs(flt, **on_circle, psi_plus=psi_plus))
         assert flt.mem_on.any() == kept, psi_plus
-        # a nearer robot behind: the remembered one stays while the gap still vouches for it
+        # a nearer robot behind: the remembered one stays while it stays inside the gap
         flt.act(_obs(flt, **{**on_circle, **behind}, psi_plus=psi_plus))
         assert flt.mem_on.any() == kept, psi_plus
-    # the neighbour ahead left unseen (the gap ahead grew): forgotten, not a ghost
-    flt = SafetyFilter(Switch(3.0, 0.0, layout_for(CFG).dim), CFG)
-    for _ in range(3):
-        flt.act(_obs(flt, **on_circle, psi_plus=at))
-    flt.act(_obs(flt, **{**on_circle, **behind}, psi_plus=at + 0.3))
+    # the gap closes in front of it (a neighbour now nearer in angle): no longer vouched for
+    flt.act(_obs(flt, **{**on_circle, **behind}, psi_plus=0.5 * at))
     assert not flt.mem_on.any()
 
 

@@ -27,19 +27,15 @@ soon as a third robot comes nearer from behind, and drives into it (every near c
 a detected stalled robot went so: README's log). So each robot keeps, in its own odometry frame
 (dead-reckoned from the actions the filter applies, saturated to (v̄, ω̄)), up to
 ``MEMORY_SLOTS`` robots it has read as *still* (a nearest reading whose point moved less than
-``still_tol`` since the previous instant), each as long as the neighbour gaps vouch for it in
-the way they did when it was read:
-
-* *inside a gap* — its clockwise angle around the target, from the robot, is less than
-  min(ψ⁺ − ``MEMBER_MARGIN``, ψ⁺/2) (counter-clockwise: the same with ψ⁻), or the robot has no
-  neighbour: no team member, so a failed robot the others have detected. It stays inside;
-* *a neighbour* — its angle is where ψ⁺ or ψ⁻ ends (to min(``MEMBER_MARGIN``, a quarter of the
-  gap)): a stalled robot nobody detected, or a team member waiting. A neighbour that leaves moves
-  its gap, and is forgotten; remembered for longer, it would be a ghost that holds the robot for
-  ever (tried: two robots waiting for each other and a ghost deadlocked the ideal world);
-* a still robot beyond a neighbour is not remembered (the gaps cannot vouch for it).
-
-The bounds are loose enough for gaps an ``Estimator`` has smoothed. A remembered robot is one
+``still_tol`` since the previous instant) that are *no team member*: the neighbour gaps do not
+account for it — its clockwise angle around the target, from the robot, is less than
+min(ψ⁺ − ``MEMBER_MARGIN``, ψ⁺/2) (counter-clockwise: the same with ψ⁻), or the robot has no
+neighbour. That is a failed robot the others have detected (removed from their gaps); it is kept
+while it stays inside the gap. Team members are not remembered (tried, README's log): a
+neighbour that left while another robot was nearer became a ghost that held the robot for ever,
+and remembered neighbours that wait for each other deadlocked large teams (n = 30: 0–10 %
+success). So a stalled robot nobody detected is guarded against only while it is the nearest.
+The half-gap bound leaves room for gaps an ``Estimator`` has smoothed. A remembered robot is one
 more obstacle of the same test (its distance kept at least min(``d_min``, its current
 distance)); a new one takes a free slot, else the farthest if that is farther. It is forgotten
 too when
@@ -104,19 +100,16 @@ def _around(f: dict[str, np.ndarray], px: np.ndarray, py: np.ndarray) -> np.ndar
     return np.mod(own - np.arctan2(py - ty, px - tx), 2.0 * np.pi)
 
 
-def _gap_status(f: dict[str, np.ndarray], ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For robots at clockwise angles ``ahead`` around the target (module docstring): whether each
-    lies inside a neighbour gap (no team member) and whether it is where a gap ends (a neighbour,
-    to ``MEMBER_MARGIN`` or a quarter of the gap). Without the target sensed: neither."""
+def _inside_gap(f: dict[str, np.ndarray], ahead: np.ndarray) -> np.ndarray:
+    """Whether robots at clockwise angles ``ahead`` around the target lie inside a neighbour gap
+    (module docstring): nearer than min(ψ − ``MEMBER_MARGIN``, ψ/2) ahead (ψ⁺) or behind (ψ⁻), or
+    the robot has no neighbour. Such a robot is no team member. Without the target sensed, no."""
     extra = ahead.ndim - f["psi_plus"].ndim
     pm, pp, has, sensed = (f[k].reshape(f[k].shape + (1,) * extra)
                            for k in ("psi_minus", "psi_plus", "has_neighbour", "target_sensed"))
-    has, sensed = has > 0.5, sensed > 0.5
     behind = 2.0 * np.pi - ahead
     inside = (ahead < np.minimum(pp - MEMBER_MARGIN, 0.5 * pp)) | (behind < np.minimum(pm - MEMBER_MARGIN, 0.5 * pm))
-    at_end = (np.abs(ahead - pp) <= np.minimum(MEMBER_MARGIN, 0.25 * pp)) | \
-        (np.abs(behind - pm) <= np.minimum(MEMBER_MARGIN, 0.25 * pm))
-    return sensed & (~has | inside), sensed & has & at_end
+    return (sensed > 0.5) & ((has <= 0.5) | inside)
 
 
 class SafetyFilter:
@@ -187,7 +180,6 @@ class SafetyFilter:
         self.applied = np.zeros((M, 2))                    # the action of the previous instant (saturated)
         self.mem = np.zeros((M, MEMORY_SLOTS, 2))          # remembered still robots (odometry frame)
         self.mem_on = np.zeros((M, MEMORY_SLOTS), dtype=bool)
-        self.mem_member = np.zeros((M, MEMORY_SLOTS), dtype=bool)  # remembered as a neighbour
         self.last = np.zeros((M, 2))                       # the previous nearest reading's point
         self.last_on = np.zeros(M, dtype=bool)
 
@@ -205,27 +197,22 @@ class SafetyFilter:
         x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
         z = np.stack([x + dn * np.cos(th + bn), y + dn * np.sin(th + bn)], axis=-1)
         still = nn & self.last_on & (np.hypot(*(z - self.last).T) < self.still_tol)
-        inside, neighbour = _gap_status(f, _around(f, dn * np.cos(bn), dn * np.sin(bn)))
-        known = nn & (inside | neighbour)  # a robot the gaps can vouch for while it is not read
+        known = nn & _inside_gap(f, _around(f, dn * np.cos(bn), dn * np.sin(bn)))  # no team member
         gap = np.hypot(*(self.mem - z[:, None]).transpose(2, 0, 1))              # (M, S)
         own = np.hypot(*(self.mem - self.pose[:, None, :2]).transpose(2, 0, 1))  # (M, S)
         match = self.mem_on & nn[:, None] & (gap < MATCH)
         keep = self.mem_on & nn[:, None] & (own >= dn[:, None] - self.still_tol) & (own <= self.remember)
-        # still vouched for as what it was remembered as: a failed robot inside a gap, or a
-        # neighbour where its gap ends (a neighbour that leaves changes its gap)
-        in_gap, at_end = _gap_status(f, _around(f, *self._local(self.mem)))
-        keep &= np.where(self.mem_member, at_end, in_gap)
+        # still inside a gap: still no team member (the gaps vouch for it)
+        keep &= _inside_gap(f, _around(f, *self._local(self.mem)))
         keep &= ~(match & ~still[:, None])
-        # a still reading the gaps vouch for refreshes the slot it matches; otherwise it takes a free slot,
+        # a still reading of no team member refreshes the slot it matches; otherwise it takes a free slot,
         # else the farthest one if that is farther than it
         hit = match & (still & known)[:, None]
         self.mem = np.where(hit[..., None], z[:, None], self.mem)
-        self.mem_member = np.where(hit, (neighbour & ~inside)[:, None], self.mem_member)
         slot = np.argmax(np.where(keep, own, np.inf), axis=1)  # a free slot is inf
         far = np.take_along_axis(np.where(keep, own, np.inf), slot[:, None], axis=1)[:, 0]
         rows = np.flatnonzero(still & known & ~hit.any(axis=1) & (far > dn))
         self.mem[rows, slot[rows]] = z[rows]
-        self.mem_member[rows, slot[rows]] = (neighbour & ~inside)[rows]
         keep[rows, slot[rows]] = True
         self.mem_on = keep
         self.last, self.last_on = z, nn
