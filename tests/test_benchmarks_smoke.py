@@ -11,12 +11,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: A hang guard, not a speed target: in a fresh clone the script first compiles the numba core
+#: (bench_ppo --quick: about 105 s on two idle cores, most of it compiling), and CI machines are shared.
+TIMEOUT_S = 600
 
 
 def _run(script: str, tmp_path: Path) -> tuple[str, dict]:
     out = tmp_path / f"{script}.json"
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), "--quick", "--json", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=180)
+                          cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc.stdout, json.loads(out.read_text())
 
@@ -34,7 +37,7 @@ def test_bench_step_quick(tmp_path: Path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(hide), str(ROOT)]), NUMBA_DISABLE_JIT="1")
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_step.py"), "--quick", "--json", str(out),
                            "--ns", "5", "--batches", "1", "4", "--repeats", "1", "--round-s", "0.001"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=180, env=env)
+                          cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S, env=env)
     text, data = proc.stdout, json.loads(out.read_text())
     assert proc.returncode == 3, text + proc.stderr
     assert "MISSING: mpe2" in text and "MISSING: vmas" in text and len(data["missing"]) == 2
