@@ -103,3 +103,11 @@ class LocalController:
         """Saturated physical actions (..., 2) = (v, ω)."""
         raw = self._law(self._fields(obs))
         return saturate(raw, self.config.v_max, self.config.omega_max)[0]
+
+
+def reset_inner(inner: Any, rows: np.ndarray | None) -> None:
+    """Pass a wrapper's ``reset(rows)`` on to the controller it wraps, if that one has a reset
+    (a stateful controller: ``SafetyFilter`` with memory, ``Estimator``)."""
+    inner_reset = getattr(inner, "reset", None)
+    if callable(inner_reset):
+        inner_reset(rows)

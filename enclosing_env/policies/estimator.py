@@ -92,7 +92,7 @@ import numpy as np
 from ..core.config import EnclosingConfig
 from ..core.dynamics import unicycle_step, wrap_angle
 from ..core.observation import RL_FIELDS, layout_for, rl_features
-from ._common import check_param
+from ._common import check_param, reset_inner
 
 
 @dataclass(frozen=True)
@@ -225,9 +225,7 @@ class Estimator:
         """Forget every robot's estimates (the next ``act`` starts a new episode), or only those of
         ``rows`` (an index or mask into the flattened robots: their episodes restart). Passed on to
         the inner controller when it has a ``reset`` (a ``SafetyFilter`` with memory)."""
-        inner_reset = getattr(self.inner, "reset", None)
-        if callable(inner_reset):
-            inner_reset(rows)
+        reset_inner(self.inner, rows)
         if rows is None or self._n is None:
             self._n = None
             return

@@ -65,7 +65,7 @@ import numpy as np
 from ..core.config import OBS_EXTRAS, EnclosingConfig
 from ..core.dynamics import unicycle_step
 from ..core.observation import layout_for
-from ._common import check_param
+from ._common import check_param, reset_inner
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
 #: memory radius (m), still tolerance (m)).
@@ -89,14 +89,18 @@ def filter_config(config: EnclosingConfig) -> EnclosingConfig:
     return config.replace(obs_extras=extras)
 
 
+def _trailing(a: np.ndarray, ndim: int) -> np.ndarray:
+    """A per-robot array (M,) with trailing unit axes up to ``ndim`` (to broadcast over slots)."""
+    return a.reshape(a.shape + (1,) * (ndim - a.ndim))
+
+
 def _around(f: dict[str, np.ndarray], px: np.ndarray, py: np.ndarray) -> np.ndarray:
     """The clockwise angle around the target from the robot to the point (px, py) of its own frame
     (broadcast over the trailing axes of px, py), in [0, 2π)."""
     dt_, at = f["d_target"], f["alpha_target"]
     tx, ty = dt_ * np.cos(at), dt_ * np.sin(at)
     own = np.arctan2(-ty, -tx)
-    extra = px.ndim - dt_.ndim
-    tx, ty, own = (a.reshape(a.shape + (1,) * extra) for a in (tx, ty, own))
+    tx, ty, own = (_trailing(a, px.ndim) for a in (tx, ty, own))
     return np.mod(own - np.arctan2(py - ty, px - tx), 2.0 * np.pi)
 
 
@@ -104,9 +108,8 @@ def _inside_gap(f: dict[str, np.ndarray], ahead: np.ndarray) -> np.ndarray:
     """Whether robots at clockwise angles ``ahead`` around the target lie inside a neighbour gap
     (module docstring): nearer than min(ψ − ``MEMBER_MARGIN``, ψ/2) ahead (ψ⁺) or behind (ψ⁻), or
     the robot has no neighbour. Such a robot is no team member. Without the target sensed, no."""
-    extra = ahead.ndim - f["psi_plus"].ndim
-    pm, pp, has, sensed = (f[k].reshape(f[k].shape + (1,) * extra)
-                           for k in ("psi_minus", "psi_plus", "has_neighbour", "target_sensed"))
+    pm, pp, has, sensed = (_trailing(f[k], ahead.ndim) for k in ("psi_minus", "psi_plus", "has_neighbour",
+                                                                  "target_sensed"))
     behind = 2.0 * np.pi - ahead
     inside = (ahead < np.minimum(pp - MEMBER_MARGIN, 0.5 * pp)) | (behind < np.minimum(pm - MEMBER_MARGIN, 0.5 * pm))
     return (sensed > 0.5) & ((has <= 0.5) | inside)
@@ -163,9 +166,7 @@ class SafetyFilter:
     def reset(self, rows: np.ndarray | None = None) -> None:
         """Forget every robot's memory (the next ``act`` starts a new episode), or only that of
         ``rows`` (an index or mask into the flattened robots). Passed on to the inner controller."""
-        inner_reset = getattr(self.inner, "reset", None)
-        if callable(inner_reset):
-            inner_reset(rows)
+        reset_inner(self.inner, rows)
         if rows is None or self._m is None:
             self._m = None
             return
