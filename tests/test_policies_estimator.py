@@ -11,7 +11,7 @@ from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.observation import layout_for
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.evaluation import evaluate
-from enclosing_env.policies.estimator import Estimator, EstimatorParams
+from enclosing_env.policies.estimator import Estimator, EstimatorParams, _dominant, _random_walk, _walk_gain
 from enclosing_env.policies.registry import make_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::enclosing_env.policies.hybrid.GainBoundWarning")
@@ -181,6 +181,61 @@ def test_actuation_noise_is_detected_only_where_there_is_some(world, detected):
         assert not est.odo_on.any()
 
 
+def test_a_random_walk_is_told_from_white_noise_by_the_steps_lag_one_product():
+    g = np.random.default_rng(0)
+    q, r, T = 0.5, 2.0, 200_000
+
+    def stats(z):
+        e = np.diff(z)
+        e = e - e.mean()
+        return np.array([np.mean(e ** 2), np.mean(e[1:] * e[:-1])])
+
+    white = stats(np.sqrt(r) * g.standard_normal(T))            # C0 = 2r, C1 = −r
+    walk = stats(np.cumsum(np.sqrt(q) * g.standard_normal(T)))  # C0 = q, C1 = 0
+    both = stats(np.cumsum(np.sqrt(q) * g.standard_normal(T)) + np.sqrt(r) * g.standard_normal(T))
+    np.testing.assert_allclose(white, [2 * r, -r], rtol=0.02)
+    np.testing.assert_allclose(walk, [q, 0.0], atol=0.02)
+    assert _random_walk(white, 0.0) < 0.05 * r
+    np.testing.assert_allclose(_random_walk(walk, 0.0), q, rtol=0.03)
+    np.testing.assert_allclose(_random_walk(both, 0.0), q, rtol=0.1)
+    # the margin removes margin × the white variance: nothing is left of white noise's scatter
+    assert _random_walk(np.array([2 * r * 1.1, -r]), 0.6) == 0.0
+    np.testing.assert_allclose(_random_walk(np.array([4.0 + 2 * 0.5, -0.5]), 0.6), 4.0 - 0.6 * 0.5)
+
+
+def test_the_walk_gain_is_the_steady_state_kalman_gain():
+    q, r = np.array([0.0, 1e-4, 1.0, 100.0, 1.0]), np.array([1.0, 1.0, 1.0, 1.0, 0.0])
+    rho = q / np.maximum(r, 1e-300)
+    expected = np.where(r > 0, (np.sqrt(rho ** 2 + 4 * rho) - rho) / 2, 1.0)
+    np.testing.assert_allclose(_walk_gain(q, r), expected, rtol=1e-9)
+    # it is the fixed point of P⁻ = P⁺ + q, K = P⁻/(P⁻ + r), P⁺ = (1 − K)P⁻
+    P = 1.0
+    for _ in range(2000):
+        K = (P + 1.0) / (P + 1.0 + 1.0)
+        P = (1 - K) * (P + 1.0)
+    np.testing.assert_allclose(_walk_gain(np.array(1.0), np.array(1.0)), K, rtol=1e-9)
+
+
+def test_drift_of_the_dead_reckoning_is_detected_within_seconds_and_not_under_sensor_noise():
+    act = CFG.replace(actuator_noise={"v": 0.1, "omega": 0.1})
+    est = Estimator(Recorder(act), act, odo_nis=1e9)  # the drift test alone, not the NIS's
+    _roll(act, est, 150, B=8)
+    assert est.odo_on.mean() > 0.95  # 5 s of readings, then a walk far above the white part
+    walk, white = est.drift()
+    assert np.median(white) < 1e-3 * np.median(est.meas_var)  # exact readings: no white noise
+    noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.03})
+    quiet = Estimator(Recorder(noisy), noisy, odo_nis=1e9)
+    _roll(noisy, quiet, 300, B=8)
+    assert not quiet.odo_on.any()
+    # the running means measure the readings' σ without the prior that meas_var forgets slowly
+    np.testing.assert_allclose(np.sqrt(np.median(quiet.drift()[1], axis=0)), [0.03, 0.02], rtol=0.25)
+    # the gaps: a walk dominates under actuation noise, never under sensor noise
+    for e, most in ((est, True), (quiet, False)):
+        gw = _random_walk(e.psi_walk, e.params.drift_margin)
+        share = _dominant(gw, np.maximum(e.psi_var - gw / 3, 0), e.params).mean()
+        assert share > 0.5 if most else share == 0.0
+
+
 def test_reset_restarts_and_evaluate_resets_every_batch():
     class Counting(Estimator):
         resets = 0
@@ -269,8 +324,11 @@ def test_the_gap_noise_is_measured_and_the_gaps_are_smoothed_accordingly():
     err_r = np.concatenate([(raw[k][..., lay["psi_minus"]] - truth[k].sep.psi_minus)[rows] for k in range(350, 400)])
     assert err_f.std() < 0.5 * err_r.std()
     # exact gaps: the measured noise stays near zero once formed, so the gain stays at its largest
-    ideal = Estimator(Recorder(CFG), CFG)
-    _roll(CFG, ideal, 200, B=8)
+    exact = noisy.replace(sensor_noise={})
+    rec_i = Recorder(exact)
+    rec_i.inner = ppo
+    ideal = Estimator(rec_i, exact)
+    _roll(exact, ideal, 200, B=8)
     assert np.sqrt(np.median(ideal.psi_var)) < 0.01
 
 

@@ -23,7 +23,19 @@ and its own commands only (nothing global, nothing from another robot):
   over ``odo_time`` s exceeds ``odo_nis``: exact readings of a target that the dead reckoning
   makes wander are inconsistent with the filter's tiny process noise, noisy readings of a still
   one are not. The detection is latched for the episode: assumed everywhere, this noise would stop
-  the filter averaging sensor noise away (σ = 0.03: 100 % → 0 % success, README's log). The
+  the filter averaging sensor noise away (σ = 0.03: 100 % → 0 % success, README's log). It is
+  also latched, usually within a second of the first ``meas_noise_time`` s, when the target point
+  *walks*: drift is a random walk of the point, which the second difference mistakes for white
+  noise (a third of its step variance), while the steps' lag-one product tells them apart (white
+  noise of variance r: mean square of the steps 2r, lag-one product −r; a walk of step variance q:
+  q and 0). From running means with no prior, the walk is q̂ = C0 − (2 + ``drift_margin``)·r̂ with
+  r̂ = max(−C1, 0) (the margin: the estimate's own scatter under white noise), and it dominates
+  where q̂/3 > max(``drift_ratio``·(Δ²/6 − q̂/3), ``sigma_min``²): exact readings of a drifting
+  robot, or of a target on a random walk; sensor noise alone never (validation: the largest
+  ratio at σ = 0.03 or 0.1 is about 5, against ≥ 10¹⁰ under 10 % actuation noise). Once latched,
+  the filter takes the readings' noise as the white part of those running means (the prior,
+  forgotten over tens of seconds, would make it lag the drift: under 10 % actuation noise the
+  formation took 21 s to settle, against 4 s for the learned law alone). The
   acceleration density is ``accel`` while the filter is consistent and grows up to
   ``accel_max`` as accel·(NIS̄/2)^``accel_power`` when it is not, NIS̄ being the mean (over
   ``accel_time`` s) normalised innovation squared, 2 for a consistent 2-D reading: a small value
@@ -36,7 +48,10 @@ and its own commands only (nothing global, nothing from another robot):
   ``psi_gain_min``, ``psi_gain``), σ̂² being the gaps' noise measured from the readings alone (the
   mean, over ``psi_noise_time`` s, of (z_k − 2z_{k−1} + z_{k−2})²/6, which white noise of σ gives
   as σ² and a smooth gap as almost 0) — not from the filter's residuals, which its own lag would
-  inflate. A gap restarts from its reading when it jumps by more than min(``psi_jump``,
+  inflate. A gap whose own walk dominates (the same test, on its step less the predicted one:
+  actuation noise moves the robots at random around the circle) is corrected with at least the
+  steady-state Kalman gain of that walk, (√(ρ² + 4ρ) − ρ)/2 for ρ = q̂/r̂: up to the reading
+  itself when the reading is exact. A gap restarts from its reading when it jumps by more than min(``psi_jump``,
   ``psi_jump_frac`` × the gap) (a neighbour changed, appeared or vanished) or when the robot had
   no neighbour.
 
@@ -120,6 +135,8 @@ class EstimatorParams:
     odo_omega: float = 0.1        # … of the applied ω
     odo_nis: float = 4.0          # the long mean NIS above which actuation noise is detected (latched)
     odo_time: float = 10.0        # averaging time of that NIS (s)
+    drift_margin: float = 0.6     # a random walk counts beyond this × the white noise's variance (its scatter)
+    drift_ratio: float = 10.0     # … and dominates once its share of Δ² exceeds this × white noise's
     speedup: float = 3.5          # orbit-speed factor around a moving target (1: off)
     speedup_time: float = 2.0     # averaging time (s) of the virtual speed that is scaled
     speedup_band: float = 0.15    # full speed-up within |d̂ − R| <= this (m), none beyond twice it
@@ -146,7 +163,8 @@ class EstimatorParams:
         object.__setattr__(self, "psi_jump", check_param("psi_jump", self.psi_jump, low=0.0, low_open=True))
         object.__setattr__(self, "psi_jump_frac", check_param("psi_jump_frac", self.psi_jump_frac, low=0.0,
                                                               low_open=True))
-        for name in ("meas_noise_time", "odo_v", "odo_omega", "speedup_near", "speedup_v0"):
+        for name in ("meas_noise_time", "odo_v", "odo_omega", "speedup_near", "speedup_v0", "drift_margin",
+                     "drift_ratio"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0))
         for name in ("odo_time", "speedup_time", "speedup_band", "speedup_clear", "speedup_rise"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
@@ -190,6 +208,29 @@ def _second_difference(z: np.ndarray, hist: np.ndarray) -> np.ndarray:
     return z - 2.0 * hist[:, 0] + hist[:, 1]
 
 
+def _random_walk(c: np.ndarray, margin: float) -> np.ndarray:
+    """The variance per step of a random walk under white noise, from ``c`` (..., 2): the mean
+    square C0 and lag-one product C1 of a reading's step less its predicted step. White noise of
+    variance r gives C0 = 2r, C1 = −r; a random walk of step variance q gives C0 = q, C1 = 0. So
+    q = C0 − 2r with r = max(−C1, 0); it counts only beyond ``margin``·r, above the estimate's own
+    scatter under white noise alone (about 0.3 r over 50 readings)."""
+    white = np.maximum(-c[..., 1], 0.0)
+    return np.maximum(c[..., 0] - (2.0 + margin) * white, 0.0)
+
+
+def _walk_gain(q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The steady-state Kalman gain of a random walk of step variance q read under white noise of
+    variance r: (√(ρ² + 4ρ) − ρ)/2, ρ = q/r (0 for q = 0, 1 for r = 0)."""
+    rho = q / np.maximum(r, 1e-300)
+    return np.where(q > 0.0, 2.0 / (1.0 + np.sqrt(1.0 + 4.0 / np.maximum(rho, 1e-300))), 0.0)
+
+
+def _dominant(walk: np.ndarray, white: np.ndarray, prm: EstimatorParams) -> np.ndarray:
+    """Where a walk dominates a second difference: its share (walk/3) beyond ``drift_ratio`` × the
+    white noise's, and beyond ``sigma_min``² (exact readings: both are float rounding)."""
+    return walk / 3.0 > np.maximum(prm.drift_ratio * white, prm.sigma_min ** 2)
+
+
 def _push(hist: np.ndarray, z: np.ndarray, where: np.ndarray) -> np.ndarray:
     """``hist`` with ``z`` as its newest reading where ``where``."""
     return np.where(where[:, None, None], np.stack([z, hist[:, 0]], axis=1), hist)
@@ -230,10 +271,12 @@ class Estimator:
             self._n = None
             return
         for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied,
-                    self.z_hist):
+                    self.z_hist, self.z_step, self.z_walk, self.z_mean, self.psi_step, self.psi_walk):
             arr[rows] = 0.0
         self.meas_var[rows] = self._meas_prior
         self.z_count[rows] = 0
+        self.noise_n[rows] = 0
+        self.z_steps[rows] = 0
         self.tracked[rows] = False
         self.nis[rows] = 2.0
         self.nis_long[rows] = 2.0
@@ -260,10 +303,17 @@ class Estimator:
         self.psi_var = np.zeros((M, 2))       # the gaps' measured noise variance (rad²)
         self.psi_z = np.zeros((M, 2, 2))      # the last two gap readings (newest first)
         self.psi_count = np.zeros(M, dtype=np.int64)  # readings since the gaps' last restart
+        self.psi_step = np.zeros((M, 2))      # the gaps' last step less its prediction
+        self.psi_walk = np.zeros((M, 2, 2))   # its mean square and lag-one product (C0, C1)
         self.applied = np.zeros((M, 2))       # the physical action of the previous step
         self.z_hist = np.zeros((M, 2, 2))     # the last two fresh target points (newest first)
         self.z_count = np.zeros(M, dtype=np.int64)  # consecutive fresh readings
+        self.noise_n = np.zeros(M, dtype=np.int64)  # second differences averaged into z_walk
         self.meas_var = np.tile(self._meas_prior, (M, 1))  # the readings' variance: range (m²), bearing (rad²)
+        self.z_step = np.zeros((M, 2))        # the target point's last step less its mean (odometry frame)
+        self.z_mean = np.zeros((M, 2))        # that mean (the target's motion over a step)
+        self.z_steps = np.zeros(M, dtype=np.int64)  # steps averaged into it
+        self.z_walk = np.zeros((M, 2, 3))     # its mean square, lag-one product (C0, C1), and Δ²/6: range, bearing
 
     def target_velocity(self) -> np.ndarray:
         """The estimated target velocity (M, 2), in each robot's odometry frame."""
@@ -300,7 +350,12 @@ class Estimator:
             h = np.stack([np.cos(th), np.sin(th)], axis=-1)
             n_ = np.stack([-e[:, 1], e[:, 0]], axis=-1)
             # only once detected (latched): assumed always, it would stop the filter averaging noise
+            # or once the target point walks more than white noise explains (a walk dominating the
+            # second difference: sensor noise alone never does), after meas_noise_time s of readings
+            walk, white = self.drift()
             self.odo_on |= self.nis_long > prm.odo_nis
+            dominant = _dominant(walk, white, prm).any(axis=1)
+            self.odo_on |= (self.noise_n * self.config.dt >= prm.meas_noise_time) & dominant
             s_v, s_w = np.where(self.odo_on, s_v, 0.0), np.where(self.odo_on, s_w, 0.0)
             P[:, :2, :2] += s_v[:, None, None] * h[:, :, None] * h[:, None, :]
             P[:, :2, :2] += s_w[:, None, None] * n_[:, :, None] * n_[:, None, :]
@@ -312,9 +367,11 @@ class Estimator:
         z = self.pose[:, :2] + d[:, None] * np.stack([cb, sb], axis=-1)
         if prm.meas_noise_time > 0.0:
             self._measure_noise(fresh, z, cb, sb, d)
-            var_r = np.clip(self.meas_var[:, 0], prm.sigma_min ** 2, prm.sigma_d ** 2)
-            var_t = (np.maximum(d, _D_FLOOR) ** 2
-                     * np.clip(self.meas_var[:, 1], prm.sigma_min ** 2, prm.sigma_alpha ** 2))
+            # once actuation noise is detected, the readings' noise is the white part of the running
+            # means (the slowly forgotten prior would make the filter lag the drift)
+            var = np.where(self.odo_on[:, None], self.drift()[1], self.meas_var)
+            var_r = np.clip(var[:, 0], prm.sigma_min ** 2, prm.sigma_d ** 2)
+            var_t = np.maximum(d, _D_FLOOR) ** 2 * np.clip(var[:, 1], prm.sigma_min ** 2, prm.sigma_alpha ** 2)
         else:
             var_r, var_t = prm.sigma_d ** 2, (np.maximum(d, _D_FLOOR) * prm.sigma_alpha) ** 2
         Rm = np.empty((len(d), 2, 2))
@@ -353,13 +410,41 @@ class Estimator:
         target points z (odometry frame) of a target that moves steadily is white noise's only
         (variance 6σ²), split into its radial part (σ_d²) and its part across the line of sight
         (d²σ_α²). Averaged over ``meas_noise_time`` s, from the assumed σ as the prior."""
-        d2 = _second_difference(z, self.z_hist)
-        polar = np.stack([d2[:, 0] * cb + d2[:, 1] * sb, (-d2[:, 0] * sb + d2[:, 1] * cb) / np.maximum(d, _D_FLOOR)],
-                         axis=-1)
+        def polar(v: np.ndarray) -> np.ndarray:
+            return np.stack([v[:, 0] * cb + v[:, 1] * sb, (-v[:, 0] * sb + v[:, 1] * cb) / np.maximum(d, _D_FLOOR)],
+                            axis=-1)
+
+        d2 = polar(_second_difference(z, self.z_hist))
         use, lam = fresh & (self.z_count >= 2), self.config.dt / self.params.meas_noise_time
-        self.meas_var = np.where(use[:, None], (1.0 - lam) * self.meas_var + lam * (polar ** 2 / 6.0), self.meas_var)
+        self.meas_var = np.where(use[:, None], (1.0 - lam) * self.meas_var + lam * (d2 ** 2 / 6.0), self.meas_var)
+        # Drift of the dead reckoning (actuation noise) is a random walk of the target point, which
+        # the second difference takes for white noise (of a third of its step variance). It is told
+        # apart by the steps' lag-one product (white noise: −σ², a walk: 0), from running means with
+        # no prior (the prior, the largest σ assumed, is what meas_var forgets slowly on purpose).
+        self.noise_n = self.noise_n + use
+        fast = np.maximum(1.0 / np.maximum(self.noise_n, 1.0), lam)[:, None]
+        one = fresh & (self.z_count >= 1)
+        raw = z - self.z_hist[:, 0]
+        # centred on the steps' own mean (the target's motion), not on the filter's velocity, which
+        # a drifting dead reckoning moves and so would hide the walk
+        self.z_steps = np.where(one, self.z_steps + 1, self.z_steps)
+        lam_m = np.maximum(1.0 / np.maximum(self.z_steps, 1.0), lam)[:, None]
+        self.z_mean = np.where(one[:, None], (1.0 - lam_m) * self.z_mean + lam_m * raw, self.z_mean)
+        step = raw - self.z_mean
+        e, e_prev = polar(step), polar(self.z_step)
+        w = self.z_walk
+        w[..., 0] = np.where(use[:, None], (1.0 - fast) * w[..., 0] + fast * e ** 2, w[..., 0])
+        w[..., 1] = np.where(use[:, None], (1.0 - fast) * w[..., 1] + fast * e * e_prev, w[..., 1])
+        w[..., 2] = np.where(use[:, None], (1.0 - fast) * w[..., 2] + fast * (d2 ** 2 / 6.0), w[..., 2])
+        self.z_step = np.where(one[:, None], step, 0.0)
         self.z_hist = _push(self.z_hist, z, fresh)
         self.z_count = np.where(fresh, self.z_count + 1, 0)
+
+    def drift(self) -> tuple[np.ndarray, np.ndarray]:
+        """The target point's random walk per step and its readings' white-noise variance, each
+        (M, 2): range (m²), bearing (rad²), from the running means of ``_measure_noise``."""
+        walk = _random_walk(self.z_walk[..., :2], self.params.drift_margin)
+        return walk, np.maximum(self.z_walk[..., 2] - walk / 3.0, 0.0)
 
     def _smooth_gaps(self, has: np.ndarray, gaps: np.ndarray, own_rate: np.ndarray) -> np.ndarray:
         """ψ± (M, 2) filtered (module docstring): predicted from the robot's own clockwise rate
@@ -380,6 +465,13 @@ class Estimator:
         second = track & (self.psi_count >= 2)
         lam, d2 = dt / prm.psi_noise_time, _second_difference(gaps, self.psi_z)
         self.psi_var = np.where(second[:, None], (1.0 - lam) * self.psi_var + lam * d2 ** 2 / 6.0, self.psi_var)
+        # a gap also walks at random (actuation noise): its step less the predicted one tells how much
+        first = track & (self.psi_count >= 1)
+        step = np.where(first[:, None], gaps - self.psi_z[:, 0] - (pred - self.psi), 0.0)
+        pw = self.psi_walk
+        pw[..., 0] = np.where(first[:, None], (1.0 - lam) * pw[..., 0] + lam * step ** 2, pw[..., 0])
+        pw[..., 1] = np.where(second[:, None], (1.0 - lam) * pw[..., 1] + lam * step * self.psi_step, pw[..., 1])
+        self.psi_step = step
         self.psi_count = np.where(track, self.psi_count + 1, np.where(has, 1, 0))
         self.psi_z = _push(self.psi_z, gaps, has)
         if prm.psi_noise_ref > 0.0:
@@ -387,6 +479,11 @@ class Estimator:
         else:
             g = np.full_like(resid, prm.psi_gain)
         b = prm.psi_rate_gain * (g / prm.psi_gain) ** 2  # the rates' gain falls as the square (α-β)
+        # a gap whose walk dominates its second difference (actuation noise; also a law's own
+        # unpredicted approach, read exactly) is followed as a walk is, up to the reading itself
+        walk = _random_walk(self.psi_walk, prm.drift_margin)
+        white = np.maximum(self.psi_var - walk / 3.0, 0.0)
+        g = np.where(_dominant(walk, white, prm), np.maximum(g, _walk_gain(walk, white)), g)
         nu = self.nu + (b / dt) * resid * np.array([-1.0, 1.0])
         self.psi = np.where(restart[:, None], gaps, np.where(has[:, None], pred + g * resid, self.psi))
         # a restarted pair of gaps assumes its neighbours move as the robot does
