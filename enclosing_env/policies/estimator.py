@@ -208,6 +208,17 @@ def _second_difference(z: np.ndarray, hist: np.ndarray) -> np.ndarray:
     return z - 2.0 * hist[:, 0] + hist[:, 1]
 
 
+def _blend(avg: np.ndarray, x: np.ndarray, lam: Any, where: np.ndarray) -> np.ndarray:
+    """The exponential mean ``avg`` moved by ``lam`` towards ``x`` where ``where`` (broadcast)."""
+    return np.where(where, (1.0 - lam) * avg + lam * x, avg)
+
+
+def _running_rate(count: np.ndarray, lam: float) -> np.ndarray:
+    """The weight (M, 1) of a new sample: a running mean over the first 1/lam samples (no prior), an
+    exponential one of rate ``lam`` after them."""
+    return np.maximum(1.0 / np.maximum(count, 1.0), lam)[:, None]
+
+
 def _random_walk(c: np.ndarray, margin: float) -> np.ndarray:
     """The variance per step of a random walk under white noise, from ``c`` (..., 2): the mean
     square C0 and lag-one product C1 of a reading's step less its predicted step. White noise of
@@ -422,20 +433,16 @@ class Estimator:
         # apart by the steps' lag-one product (white noise: −σ², a walk: 0), from running means with
         # no prior (the prior, the largest σ assumed, is what meas_var forgets slowly on purpose).
         self.noise_n = self.noise_n + use
-        fast = np.maximum(1.0 / np.maximum(self.noise_n, 1.0), lam)[:, None]
         one = fresh & (self.z_count >= 1)
         raw = z - self.z_hist[:, 0]
         # centred on the steps' own mean (the target's motion), not on the filter's velocity, which
         # a drifting dead reckoning moves and so would hide the walk
         self.z_steps = np.where(one, self.z_steps + 1, self.z_steps)
-        lam_m = np.maximum(1.0 / np.maximum(self.z_steps, 1.0), lam)[:, None]
-        self.z_mean = np.where(one[:, None], (1.0 - lam_m) * self.z_mean + lam_m * raw, self.z_mean)
+        self.z_mean = _blend(self.z_mean, raw, _running_rate(self.z_steps, lam), one[:, None])
         step = raw - self.z_mean
         e, e_prev = polar(step), polar(self.z_step)
-        w = self.z_walk
-        w[..., 0] = np.where(use[:, None], (1.0 - fast) * w[..., 0] + fast * e ** 2, w[..., 0])
-        w[..., 1] = np.where(use[:, None], (1.0 - fast) * w[..., 1] + fast * e * e_prev, w[..., 1])
-        w[..., 2] = np.where(use[:, None], (1.0 - fast) * w[..., 2] + fast * (d2 ** 2 / 6.0), w[..., 2])
+        self.z_walk = _blend(self.z_walk, np.stack([e ** 2, e * e_prev, d2 ** 2 / 6.0], axis=-1),
+                             _running_rate(self.noise_n, lam)[..., None], use[:, None, None])
         self.z_step = np.where(one[:, None], step, 0.0)
         self.z_hist = _push(self.z_hist, z, fresh)
         self.z_count = np.where(fresh, self.z_count + 1, 0)
@@ -468,9 +475,8 @@ class Estimator:
         # a gap also walks at random (actuation noise): its step less the predicted one tells how much
         first = track & (self.psi_count >= 1)
         step = np.where(first[:, None], gaps - self.psi_z[:, 0] - (pred - self.psi), 0.0)
-        pw = self.psi_walk
-        pw[..., 0] = np.where(first[:, None], (1.0 - lam) * pw[..., 0] + lam * step ** 2, pw[..., 0])
-        pw[..., 1] = np.where(second[:, None], (1.0 - lam) * pw[..., 1] + lam * step * self.psi_step, pw[..., 1])
+        self.psi_walk[..., 0] = _blend(self.psi_walk[..., 0], step ** 2, lam, first[:, None])
+        self.psi_walk[..., 1] = _blend(self.psi_walk[..., 1], step * self.psi_step, lam, second[:, None])
         self.psi_step = step
         self.psi_count = np.where(track, self.psi_count + 1, np.where(has, 1, 0))
         self.psi_z = _push(self.psi_z, gaps, has)
