@@ -35,6 +35,8 @@ settle_time_spacing, _y, _theta  earliest t after which e_ψ, max|y_e|, max|θ_e
 min_distance               minimum pairwise distance (m) over the episode **at physics
                            resolution** (every physics step h <= 0.01 s, not only at control
                            instants: a pair can pass within millimetres between two instants)
+start_min_distance         the minimum pairwise distance of the start (m): a pair born closer than
+                           5 cm is no controller's doing
 near_collisions            near-collision *events* (physics resolution): times a pair of robots came strictly closer
                            than ``near_distance`` — a pair counts once per entry into that
                            distance (a pair already closer at t = 0 counts once)
@@ -86,7 +88,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "episode", "success", "success_fine", "converged", "convergence_time", "converged_fine",
     "convergence_time_fine", "final_spacing_error", "final_y_error", "final_theta_error", "final_in_range",
     "final_hold_fraction", "final_hold_fraction_fine", "steady_y_error", "steady_theta_error",
-    "settle_time_spacing", "settle_time_y", "settle_time_theta", "min_distance",
+    "settle_time_spacing", "settle_time_y", "settle_time_theta", "min_distance", "start_min_distance",
     "near_collisions", "near_pairs", "control_effort", "saturations", "time_all_in_range",
     "d0_exits", "z0_entries", "n_alive", "failure_time", "reformation_time",
 )
@@ -141,6 +143,7 @@ class MetricAccumulator:
         self._window_holds_fine = np.zeros(B, dtype=np.int64)
         self._window_count = 0
         self._min_distance = np.full(B, np.inf)
+        self._start_min = np.full(B, np.inf)
         n_pairs = n * (n - 1) // 2
         self._prev_close = np.zeros((B, n_pairs), dtype=bool)   # pairs closer than near_distance now
         self._prev_rows = np.zeros(0, dtype=np.int64)              # environments with such a pair
@@ -203,6 +206,8 @@ class MetricAccumulator:
             self._saturations += clipped.sum(axis=1)
         first = np.isnan(self._first_all_in) & team.all_in_range
         self._first_all_in[first] = t
+        if k == 0:
+            self._start_min = np.array(team.min_distance, dtype=np.float64)
         if trace is None:
             in_z0 = in_d0 & ~in_range  # D0 \ (D0 \ Z0) = Z0, since r0 < 2R: no second definition of Z0
             self._safety(k == 0, team.min_distance, pos, in_d0, in_z0, None, None)
@@ -268,6 +273,7 @@ class MetricAccumulator:
             "settle_time_y": self._settle[1].result(),
             "settle_time_theta": self._settle[2].result(),
             "min_distance": self._min_distance.copy(),
+            "start_min_distance": self._start_min.copy(),
             "near_collisions": self._near_events.copy(),
             "near_pairs": self._near_ever.sum(axis=1).astype(np.int64),
             "control_effort": self._effort.copy(),
@@ -490,6 +496,8 @@ def summarize(rows: RowsLike) -> dict[str, float]:
     md = np.asarray(c["min_distance"], dtype=np.float64)
     out["pair_below_5cm_rate"] = float(np.mean(md < 0.05))
     out["pair_below_10cm_rate"] = float(np.mean(md < 0.1))
+    # a pair already closer than 5 cm at the start: no controller can avoid it (uniform starts)
+    out["start_pair_below_5cm_rate"] = float(np.mean(np.asarray(c["start_min_distance"], dtype=np.float64) < 0.05))
     tin = np.asarray(c["time_all_in_range"], dtype=np.float64)
     out["all_in_range_rate"] = float(np.mean(~np.isnan(tin)))
     out["time_all_in_range_mean"] = _nan_stat(np.mean, tin[~np.isnan(tin)])

@@ -199,6 +199,22 @@ def test_near_collision_events_and_pairs() -> None:
     assert r["near_collisions"][0] == 3
     assert r["near_pairs"][0] == 2
     assert r["min_distance"][0] == pytest.approx(0.02)
+    assert r["start_min_distance"][0] == pytest.approx(0.05)  # the start's own closest pair
+
+
+def test_start_pairs_are_told_apart_from_pairs_a_controller_made() -> None:
+    # episode 0 starts with a pair at 0.03 m that separates; episode 1 starts apart and closes to 0.04
+    n, T = 2, 3
+    acc = MetricAccumulator(2, n, T - 1, DT)
+    ones = np.ones((2, n), bool)
+    for k, (g0, g1) in enumerate([(0.03, 1.0), (0.5, 0.3), (0.5, 0.04)]):
+        pos = np.array([[[0.0, 0.0], [g0, 0.0]], [[0.0, 0.0], [g1, 0.0]]])
+        acc.update(k, team([False, False], min_distance=min_pairwise_distance(pos)), ones, ones, pos)
+    r = acc.result()
+    np.testing.assert_allclose(r["start_min_distance"], [0.03, 1.0])
+    np.testing.assert_allclose(r["min_distance"], [0.03, 0.04])
+    s = summarize({**{name: np.zeros(2) for name in METRIC_COLUMNS}, **r})
+    assert s["pair_below_5cm_rate"] == 1.0 and s["start_pair_below_5cm_rate"] == 0.5
 
 
 def test_close_pairs_order_and_strictness() -> None:

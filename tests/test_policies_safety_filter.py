@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.observation import layout_for
@@ -35,7 +37,9 @@ def _obs(flt, **fields):
 def test_config_adds_the_nearest_group_and_the_inner_sees_its_own_fields():
     inner = Constant(1.0, 0.0, layout_for(CFG).dim)
     flt = SafetyFilter(inner, CFG)
-    assert flt.config.obs_extras == ("rates", "nearest") and filter_config(flt.config) == flt.config
+    assert flt.config.obs_extras == ("rates", "nearest", "neighbours")
+    assert filter_config(flt.config, flt.required_extras) == flt.config
+    assert SafetyFilter(inner, CFG, neighbours=0.0).config.obs_extras == ("rates", "nearest")
     o = _obs(flt, d_target_rate=0.7)
     flt.act(o)
     assert inner.seen[0, layout_for(CFG)["d_target_rate"]] == 0.7
@@ -89,6 +93,51 @@ def test_parameters_are_checked():
         SafetyFilter(inner, CFG, samples=0)
     with pytest.raises(ValueError, match="act"):
         SafetyFilter(object(), CFG)
+    with pytest.raises(ValueError, match="gamma"):
+        SafetyFilter(inner, CFG, gamma=1.5)
+    with pytest.raises(ValueError, match="neighbours"):
+        SafetyFilter(inner, CFG, neighbours=-0.1)
+    with pytest.raises(ValueError, match="d_hard"):
+        SafetyFilter(inner, CFG, d_hard=float("nan"))
+
+
+def test_the_angular_neighbours_are_obstacles_too():
+    # the nearest reading is 2 m away, but the neighbour ahead (whose ray defines ψ⁺) is 0.3 m
+    # dead ahead: 3 m/s for one period would leave 0 m (a third robot nearer than the one hit is
+    # how close pairs formed at n = 30)
+    reading = dict(nearest_flag=1.0, nearest_distance=2.0, nearest_bearing=np.pi, has_neighbour=1.0,
+                   ahead_distance=0.3, ahead_bearing=0.0, behind_distance=2.0, behind_bearing=np.pi,
+                   psi_plus=0.1, psi_minus=0.5)
+    flt = SafetyFilter(Constant(3.0, 0.0, layout_for(CFG).dim), CFG)
+    a = flt.act(_obs(flt, **reading))[0]
+    assert _arc_min_distance(a, 0.3, 0.0) >= flt._clear(0.35, np.array(0.3)) - 1e-6
+    off = SafetyFilter(Constant(3.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0)
+    np.testing.assert_allclose(off.act(_obs(off, **{k: v for k, v in reading.items() if "ahead" not in k
+                                                   and "behind" not in k}))[0], [3.0, 0.0])
+
+
+def test_the_barrier_lets_a_robot_pass_one_beside_it():
+    # the n = 30 deadlock: a robot 0.18 m away, 84° to the right; driving straight on brings it
+    # about 1 mm nearer before it falls behind. "Never nearer" stopped the robot for ever (and the
+    # team queued behind it); the barrier lets it lose a tenth of its margin over d_hard
+    reading = dict(nearest_flag=1.0, nearest_distance=0.18, nearest_bearing=-1.46)
+    strict = SafetyFilter(Constant(2.0, 0.0, layout_for(CFG).dim), CFG, gamma=0.0, neighbours=0.0)
+    assert strict.act(_obs(strict, **reading))[0, 0] == 0.0
+    flt = SafetyFilter(Constant(2.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0)
+    np.testing.assert_allclose(flt.act(_obs(flt, **reading))[0], [2.0, 0.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(d=st.floats(0.02, 1.0), bearing=st.floats(-np.pi, np.pi), v=st.floats(-3.0, 3.0), w=st.floats(-5.0, 5.0),
+       gamma=st.sampled_from([0.0, 0.1, 0.5]))
+def test_the_chosen_arc_keeps_the_barrier(d, bearing, v, w, gamma):
+    # along the applied arc the obstacle stays at least min(d_min, d − γ·(d − d_hard)⁺) away: a
+    # fixed obstacle is approached at most geometrically, never below d_hard (nor below d if nearer)
+    flt = SafetyFilter(Constant(v, w, layout_for(CFG).dim), CFG, gamma=gamma, neighbours=0.0, remember=0.0)
+    a = flt.act(_obs(flt, d_target=30.0, nearest_flag=1.0, nearest_distance=d, nearest_bearing=bearing))[0]
+    need = min(0.35, d - gamma * max(d - 0.1, 0.0))
+    assert _arc_min_distance(a, d * np.cos(bearing), d * np.sin(bearing)) >= need - 1e-3
+    assert need >= min(d, 0.1)
 
 
 def test_filtered_law_keeps_robots_apart_at_physics_resolution():

@@ -3,19 +3,32 @@
 ``SafetyFilter(inner, inner_config)`` wraps a policy (a learned one, typically) that reads the
 observation layout of ``inner_config``. The filter's own configuration adds the ``"nearest"``
 observation group (the nearest sensed robot's distance d_ij and bearing α_ij, whatever its place
-on the circle: a stalled robot is still an obstacle); the inner policy is given exactly its own
-fields, picked out of the filter's observation by name.
+on the circle: a stalled robot is still an obstacle) and, unless ``neighbours`` is 0, the
+``"neighbours"`` group (the distance and bearing of the two angular neighbours whose rays define
+ψ±); the inner policy is given exactly its own fields, picked out of the filter's observation by
+name.
 
 Each control instant, the filter predicts the robot's exact arc over the next control period
 (the unicycle under the held action, sampled ``samples`` times) in the robot's own frame, for
 the inner action and a few alternatives: the speed scaled by ``SPEED_SCALES``, with the inner
 turn rate or a turn away from the nearest robot at ``turn`` × the turn-rate scale. A candidate is
-safe when, along its arc, treating the nearest robot and the target as fixed at their measured
+safe when, along its arc, treating the robots and the target as fixed at their measured
 positions:
 
-* the nearest robot stays at least min(``d_min``, its current distance) away;
+* each robot it guards (the nearest reading within ``d_min``, the two angular neighbours within
+  ``neighbours``, the remembered still robots below within ``d_min``), now at distance d, stays at
+  least min(band, d − ``gamma`` · max(d − ``d_hard``, 0)) away;
 * the target stays at least min(r0 + ``z0_margin``, its current distance) away (Z0);
 * for a robot inside D0, the target stays within max(2R − ``d0_margin``, its current distance).
+
+The robot bound is a discrete barrier: within the band a fixed obstacle may be approached by
+at most a fraction ``gamma`` of the margin over ``d_hard`` per period, so never below ``d_hard``
+(nor below d if it is nearer). ``gamma`` = 0 is the strict "never nearer" bound, which deadlocks:
+a robot 0.18 m away and almost beside it comes 1 mm nearer before it falls behind, so every
+forward arc was refused, the robot stood still for good and 30 robots queued behind it (README's
+log). The angular neighbours are guarded because the nearest reading names one robot only: at
+n = 30 nearly every pair closer than 5 cm was a robot driving into one it did not read, a third
+robot being nearer (the robot it hit was its neighbour).
 
 The filter applies the safe candidate closest to the inner action (cost |Δv|/v̄ + ``w_cost`` ·
 |Δω|/ω̄); standing still is always safe (no distance changes), so one always exists. The inner
@@ -34,10 +47,10 @@ neighbour. That is a failed robot the others have detected (removed from their g
 while it stays inside the gap. Team members are not remembered (tried, README's log): a
 neighbour that left while another robot was nearer became a ghost that held the robot for ever,
 and remembered neighbours that wait for each other deadlocked large teams (n = 30: 0–10 %
-success). So a stalled robot nobody detected is guarded against only while it is the nearest.
-The half-gap bound leaves room for gaps an ``Estimator`` has smoothed. A remembered robot is one
-more obstacle of the same test (its distance kept at least min(``d_min``, its current
-distance)); a new one takes a free slot, else the farthest if that is farther. It is forgotten
+success). A stalled robot nobody detected is still a team member, guarded against while it is
+the nearest reading or an angular neighbour. The half-gap bound leaves room for gaps an
+``Estimator`` has smoothed. A remembered robot is one more obstacle of the same test (band
+``d_min``); a new one takes a free slot, else the farthest if that is farther. It is forgotten
 too when
 
 * the nearest reading falls within ``MATCH`` of it and has moved (the robot there is moving: the
@@ -50,8 +63,8 @@ The filter is then stateful: call ``reset()`` when an episode starts (``evaluati
 does; an ``Estimator`` around it passes its own ``reset`` on). Inside an ``Estimator`` the filter
 sees the world from the target's frame; with the target at rest that is the world.
 
-This is a heuristic on measured (possibly noisy) distances, for the nearest robot only, with the
-other robot's motion unknown (``d_min`` must cover what the other robot can close in one period):
+This is a heuristic on measured (possibly noisy) distances, for at most three robots read at once, with the
+other robots' motion unknown (``d_min`` must cover what another robot can close in one period):
 not a certificate. Its effect is measured at physics resolution by ``evaluation.evaluate``
 (README's learned-policy section).
 """
@@ -68,9 +81,10 @@ from ..core.observation import layout_for
 from ._common import check_param, reset_inner
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
-#: memory radius (m), still tolerance (m)).
+#: memory radius (m), still tolerance (m), the angular neighbours' band (m; 0: not guarded), the
+#: barrier's rate and its floor (m)).
 FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3,
-                                         remember=1.0, still_tol=0.02)
+                                         remember=1.0, still_tol=0.02, neighbours=0.35, gamma=0.1, d_hard=0.1)
 #: How many still robots each robot remembers.
 MEMORY_SLOTS = 3
 #: A nearest reading within this distance (m) of a remembered robot is that robot.
@@ -81,11 +95,12 @@ MEMBER_MARGIN = 0.05
 SPEED_SCALES: tuple[float, ...] = (1.0, 0.75, 0.5, 0.25, 0.0)
 
 
-def filter_config(config: EnclosingConfig) -> EnclosingConfig:
-    """``config`` with the ``"nearest"`` observation group added (the filter reads it)."""
-    if "nearest" in config.obs_extras:
+def filter_config(config: EnclosingConfig, groups: tuple[str, ...] = ("nearest",)) -> EnclosingConfig:
+    """``config`` with the observation ``groups`` the filter reads added (``"nearest"``, and
+    ``"neighbours"`` when it guards the angular neighbours too)."""
+    if all(g in config.obs_extras for g in groups):
         return config
-    extras = tuple(g for g in OBS_EXTRAS if g in config.obs_extras or g == "nearest")
+    extras = tuple(g for g in OBS_EXTRAS if g in config.obs_extras or g in groups)
     return config.replace(obs_extras=extras)
 
 
@@ -126,7 +141,9 @@ class SafetyFilter:
                  z0_margin: float = FILTER_DEFAULTS["z0_margin"], d0_margin: float = FILTER_DEFAULTS["d0_margin"],
                  turn: float = FILTER_DEFAULTS["turn"], samples: int = int(FILTER_DEFAULTS["samples"]),
                  w_cost: float = FILTER_DEFAULTS["w_cost"], remember: float = FILTER_DEFAULTS["remember"],
-                 still_tol: float = FILTER_DEFAULTS["still_tol"]) -> None:
+                 still_tol: float = FILTER_DEFAULTS["still_tol"],
+                 neighbours: float = FILTER_DEFAULTS["neighbours"], gamma: float = FILTER_DEFAULTS["gamma"],
+                 d_hard: float = FILTER_DEFAULTS["d_hard"]) -> None:
         if not callable(getattr(inner, "act", None)):
             raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
         if not isinstance(inner_config, EnclosingConfig):
@@ -140,18 +157,25 @@ class SafetyFilter:
         self.w_cost = check_param("w_cost", w_cost, low=0.0)
         self.remember = check_param("remember", remember, low=0.0)
         self.still_tol = check_param("still_tol", still_tol, low=0.0)
+        self.neighbours = check_param("neighbours", neighbours, low=0.0)
+        self.gamma = check_param("gamma", gamma, low=0.0, high=1.0)
+        self.d_hard = check_param("d_hard", d_hard, low=0.0)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= 1000:
             raise ValueError(f"samples={samples!r} is invalid: must be an integer in [1, 1000]")
         self.samples = int(samples)
         if self.d0_margin >= inner_config.R:
             raise ValueError(f"d0_margin={d0_margin!r} is invalid: must be < R={inner_config.R!r}")
-        self.config = filter_config(inner_config)
+        self.required_extras = ("nearest", "neighbours") if self.neighbours else ("nearest",)
+        self.config = filter_config(inner_config, self.required_extras)
         outer, own = layout_for(self.config), layout_for(inner_config)
         self._dim = outer.dim
         self._inner_idx = np.array([outer[f] for f in own.fields])
         self._f = {k: outer[k] for k in ("target_sensed", "d_target", "alpha_target", "nearest_flag",
                                          "nearest_distance", "nearest_bearing", "has_neighbour",
                                          "psi_minus", "psi_plus")}
+        if self.neighbours:
+            self._f.update({k: outer[k] for k in ("ahead_distance", "ahead_bearing", "behind_distance",
+                                                  "behind_bearing")})
         scale = inner_config.action_scale or (inner_config.v_max, inner_config.omega_max)
         self._v_bound, self._w_bound = float(scale[0]), float(scale[1])
         self._t = inner_config.dt * np.arange(1, self.samples + 1) / self.samples
@@ -160,7 +184,8 @@ class SafetyFilter:
 
     def params(self) -> dict[str, float]:
         return dict(d_min=self.d_min, z0_margin=self.z0_margin, d0_margin=self.d0_margin, turn=self.turn,
-                    samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol)
+                    samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol,
+                    neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard)
 
     # ----------------------------------------------------------------- memory
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -227,6 +252,11 @@ class SafetyFilter:
         c, s_ = np.cos(self.pose[:, 2])[:, None], np.sin(self.pose[:, 2])[:, None]
         return c * rel[..., 0] + s_ * rel[..., 1], -s_ * rel[..., 0] + c * rel[..., 1]
 
+    def _clear(self, band: float, d: np.ndarray) -> np.ndarray:
+        """The distance a robot now ``d`` away must keep along the arc: ``band``, or where it is
+        nearer, d less ``gamma`` of its margin over ``d_hard`` (a discrete barrier)."""
+        return np.minimum(band, d - self.gamma * np.maximum(d - self.d_hard, 0.0))
+
     def _arcs(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (x ahead, y left) along the arcs of (v, ω) (shape (N, C)) at the sample
         times: (N, C, K) each."""
@@ -259,14 +289,21 @@ class SafetyFilter:
         dn, bn = f["nearest_distance"], f["nearest_bearing"]
         ox, oy = (dn * np.cos(bn))[:, None, None], (dn * np.sin(bn))[:, None, None]
         dist_n = np.hypot(x - ox, y - oy).min(axis=-1)
-        ok &= ~nn[:, None] | (dist_n >= np.minimum(self.d_min, dn)[:, None] - 1e-9)
+        ok &= ~nn[:, None] | (dist_n >= self._clear(self.d_min, dn)[:, None] - 1e-9)
+        if self.neighbours:
+            nb = f["has_neighbour"] > 0.5
+            for side_ in ("ahead", "behind"):
+                dj, bj = f[f"{side_}_distance"], f[f"{side_}_bearing"]
+                px, py = (dj * np.cos(bj))[:, None, None], (dj * np.sin(bj))[:, None, None]
+                dist_j = np.hypot(x - px, y - py).min(axis=-1)
+                ok &= ~nb[:, None] | (dist_j >= self._clear(self.neighbours, dj)[:, None] - 1e-9)
         if self.remember > 0.0:
             pts, use = self._remembered(nn, dn, bn, f)
             for j in range(MEMORY_SLOTS):
                 px, py = pts[:, j, 0][:, None, None], pts[:, j, 1][:, None, None]
                 now = np.hypot(pts[:, j, 0], pts[:, j, 1])
                 dist_j = np.hypot(x - px, y - py).min(axis=-1)
-                ok &= ~use[:, j, None] | (dist_j >= np.minimum(self.d_min, now)[:, None] - 1e-9)
+                ok &= ~use[:, j, None] | (dist_j >= self._clear(self.d_min, now)[:, None] - 1e-9)
         sensed = f["target_sensed"] > 0.5
         dt_, at = f["d_target"], f["alpha_target"]
         tx, ty = (dt_ * np.cos(at))[:, None, None], (dt_ * np.sin(at))[:, None, None]
