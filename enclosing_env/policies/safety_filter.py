@@ -257,6 +257,13 @@ class SafetyFilter:
         nearer, d less ``gamma`` of its margin over ``d_hard`` (a discrete barrier)."""
         return np.minimum(band, d - self.gamma * np.maximum(d - self.d_hard, 0.0))
 
+    def _keeps(self, x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, d: np.ndarray,
+               band: float) -> np.ndarray:
+        """Which candidate arcs (x, y: (N, C, K)) keep a robot now at (px, py) of the robot's frame,
+        d away, at least ``_clear(band, d)`` away: (N, C)."""
+        dist = np.hypot(x - px[:, None, None], y - py[:, None, None]).min(axis=-1)
+        return dist >= self._clear(band, d)[:, None] - 1e-9
+
     def _arcs(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (x ahead, y left) along the arcs of (v, ω) (shape (N, C)) at the sample
         times: (N, C, K) each."""
@@ -287,23 +294,17 @@ class SafetyFilter:
         ok = np.ones(vc.shape, dtype=bool)
         nn = f["nearest_flag"] > 0.5
         dn, bn = f["nearest_distance"], f["nearest_bearing"]
-        ox, oy = (dn * np.cos(bn))[:, None, None], (dn * np.sin(bn))[:, None, None]
-        dist_n = np.hypot(x - ox, y - oy).min(axis=-1)
-        ok &= ~nn[:, None] | (dist_n >= self._clear(self.d_min, dn)[:, None] - 1e-9)
+        ok &= ~nn[:, None] | self._keeps(x, y, dn * np.cos(bn), dn * np.sin(bn), dn, self.d_min)
         if self.neighbours:
             nb = f["has_neighbour"] > 0.5
             for side_ in ("ahead", "behind"):
                 dj, bj = f[f"{side_}_distance"], f[f"{side_}_bearing"]
-                px, py = (dj * np.cos(bj))[:, None, None], (dj * np.sin(bj))[:, None, None]
-                dist_j = np.hypot(x - px, y - py).min(axis=-1)
-                ok &= ~nb[:, None] | (dist_j >= self._clear(self.neighbours, dj)[:, None] - 1e-9)
+                ok &= ~nb[:, None] | self._keeps(x, y, dj * np.cos(bj), dj * np.sin(bj), dj, self.neighbours)
         if self.remember > 0.0:
             pts, use = self._remembered(nn, dn, bn, f)
             for j in range(MEMORY_SLOTS):
-                px, py = pts[:, j, 0][:, None, None], pts[:, j, 1][:, None, None]
-                now = np.hypot(pts[:, j, 0], pts[:, j, 1])
-                dist_j = np.hypot(x - px, y - py).min(axis=-1)
-                ok &= ~use[:, j, None] | (dist_j >= self._clear(self.d_min, now)[:, None] - 1e-9)
+                px, py = pts[:, j, 0], pts[:, j, 1]
+                ok &= ~use[:, j, None] | self._keeps(x, y, px, py, np.hypot(px, py), self.d_min)
         sensed = f["target_sensed"] > 0.5
         dt_, at = f["d_target"], f["alpha_target"]
         tx, ty = (dt_ * np.cos(at))[:, None, None], (dt_ * np.sin(at))[:, None, None]
