@@ -22,7 +22,9 @@ with plain fields does.
 ``run_leaderboard(entries, base, ns, families, episodes, seed, address=None)`` evaluates the
 cells one after another here, or — with ``address`` — as one Ray task per cell on the cluster at
 that address (``"local"`` starts one on this machine); the evaluation is deterministic by seed, so
-both give the same rows (``wall_time_s`` aside). ``markdown``, ``winners`` and ``plot`` report them.
+both give the same rows (``wall_time_s`` aside). ``markdown``, ``winners`` and ``plot`` report them;
+``winners`` also names the controllers whose success the cell's episodes cannot tell from the
+best's (``stats.fisher_exact``): 38/40 against 40/40 is not a loss (p = 0.49).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from .core.config import PRESETS, EnclosingConfig
 from .evaluation import evaluate, summarize
 from .policies.registry import make_policy, with_required_extras
 from .robustness import TARGET_KINDS, Condition
+from .stats import ALPHA, fisher_exact
 
 #: Team sizes of the full leaderboard.
 TEAM_SIZES: tuple[int, ...] = (3, 5, 8, 12)
@@ -276,19 +279,34 @@ def _rank_key(r: Mapping[str, Any]) -> tuple[float, ...]:
             t if not math.isnan(t) else math.inf)
 
 
-def winners(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def _successes(r: Mapping[str, Any]) -> int:
+    """The successful episodes (tol 0.05) of a row: its rate times its episodes."""
+    return int(round(r["success_rate"] * r["episodes"]))
+
+
+def winners(rows: Sequence[Mapping[str, Any]], alpha: float = ALPHA) -> list[dict[str, Any]]:
     """The best controller of each (n, condition): highest success at 0.05 (the benchmark's
     tolerance), then at 0.01, then fewest episodes with a pair closer than 0.1 m, then fastest
-    median convergence; "none" where no controller ever succeeds."""
+    median convergence; "none" where no controller ever succeeds. ``tied``: the other controllers
+    whose success at 0.05 the cell's episodes do not tell from the best's (Fisher's exact test,
+    two-sided p >= ``alpha``; ``stats.fisher_exact``), each with its p-value, "" if none."""
     out = []
     for n in dict.fromkeys(r["n"] for r in rows):
         for c in dict.fromkeys(r["condition"] for r in rows if r["n"] == n):
             group = [r for r in rows if r["n"] == n and r["condition"] == c]
             best = min(group, key=_rank_key)
             won = best["success_rate"] > 0 or best["success_rate_fine"] > 0
+            tied = []
+            if won:
+                k, e = _successes(best), int(best["episodes"])
+                for r in group:
+                    if r is not best:
+                        pv = fisher_exact(k, e, _successes(r), int(r["episodes"]))
+                        if pv >= alpha:
+                            tied.append(f"{r['policy']} ({r['success_rate']:.0%}, p = {pv:.2f})")
             out.append({"n": n, "condition": c, "policy": best["policy"] if won else "none",
                         "success_rate": best["success_rate"], "success_rate_fine": best["success_rate_fine"],
-                        "pair_below_10cm_rate": best["pair_below_10cm_rate"]})
+                        "pair_below_10cm_rate": best["pair_below_10cm_rate"], "tied": "; ".join(tied)})
     return out
 
 

@@ -11,7 +11,7 @@ PKG = Path(__file__).resolve().parents[1] / "enclosing_env"
 #: Layer of each top-level part of the package; a module may import its own layer and below.
 LAYERS: dict[str, int] = {
     "core": 0,
-    "policies": 1, "evaluation": 1, "render": 1, "reference": 1,
+    "stats": 1, "policies": 1, "evaluation": 1, "render": 1, "reference": 1,
     "reporting": 2, "robustness": 2, "leaderboard": 2,
     "env": 3, "vector": 3, "rllib": 3, "actions": 3, "torchrl": 3, "gym_vector": 3, "benchmarl": 3,
     "training": 4,

@@ -79,6 +79,27 @@ def test_rows_share_their_starts() -> None:
     assert {w["policy"] for w in best} == {"none"}  # 6 s episodes: nobody holds a formation for 5 s
 
 
+def _cell(policy: str, successes: int, episodes: int = 40, fine: float = 0.0, pairs: float = 0.0) -> dict:
+    return {"n": 5, "condition": "actuators", "policy": policy, "episodes": episodes,
+            "success_rate": successes / episodes, "success_rate_fine": fine, "pair_below_10cm_rate": pairs,
+            "convergence_time_median": 10.0}
+
+
+def test_winners_name_the_controllers_the_episodes_cannot_tell_apart() -> None:
+    rows = [_cell("a", 38), _cell("b", 40), _cell("c", 30), _cell("d", 40, pairs=0.05)]
+    (w,) = winners(rows)
+    assert w["policy"] == "b"  # 40/40, and fewer close pairs than d
+    # 38/40 against 40/40: p = 0.49, a tie; 30/40: p = 0.001, a loss; d's 40/40: p = 1
+    assert w["tied"] == "a (95%, p = 0.49); d (100%, p = 1.00)"
+    (w,) = winners(rows, alpha=0.5)
+    assert w["tied"] == "d (100%, p = 1.00)"
+    (w,) = winners([_cell("a", 0), _cell("b", 0)])
+    assert w["policy"] == "none" and w["tied"] == ""
+    # the same rates out of 400 episodes are told apart
+    (w,) = winners([_cell("a", 380, 400), _cell("b", 400, 400)])
+    assert w["policy"] == "b" and w["tied"] == ""
+
+
 def test_quick_mode_end_to_end(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     t0 = time.perf_counter()
@@ -93,6 +114,7 @@ def test_quick_mode_end_to_end(tmp_path, monkeypatch) -> None:
     assert (tmp_path / "lb" / "leaderboard.png").stat().st_size > 0
     text = (tmp_path / "lb" / "leaderboard.md").read_text()
     assert "| moving circle | moving_target |" in text and "Best controller per cell" in text
+    assert "not told apart at tol 0.05 (Fisher p >= 0.05)" in text
 
 
 def test_command_refuses_a_bad_policy_before_running(capsys, tmp_path) -> None:

@@ -30,7 +30,8 @@ _DEFAULTS = {"init": "in_range", "max_time": 60.0}
 #: The columns of the best-controller table.
 WINNER_COLUMNS = (("n", "n", "{}"), ("condition", "condition", "{}"), ("controller", "policy", "{}"),
                   ("success 0.01", "success_rate_fine", "{:.0%}"), ("success 0.05", "success_rate", "{:.0%}"),
-                  ("pair < 0.1 m", "pair_below_10cm_rate", "{:.0%}"))
+                  ("pair < 0.1 m", "pair_below_10cm_rate", "{:.0%}"),
+                  ("not told apart at tol 0.05 (Fisher p >= 0.05)", "tied", "{}"))
 
 
 @dataclass(frozen=True)
