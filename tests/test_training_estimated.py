@@ -1,5 +1,6 @@
 """Training behind the onboard estimator: the VecEnv wrapper and the train option."""
 
+import copy
 import json
 
 import numpy as np
@@ -100,3 +101,60 @@ def test_train_behind_the_estimator_records_it(tmp_path):
     assert isinstance(ctrl, Estimator) and ctrl.params.accel == 0.01
     with pytest.raises(SystemExit):
         main(["train", "--estimator", "not json", "--out", str(tmp_path / "x")])
+
+
+class _Recording(EnclosingVecEnv):
+    """An EnclosingVecEnv that keeps the normalised actions it is given."""
+
+    def step_async(self, actions):
+        self.given = np.array(actions, dtype=np.float64)
+        super().step_async(actions)
+
+
+def test_a_command_box_larger_than_the_learners_lets_the_real_command_out():
+    # a target moving at 0.3 m/s: the compensated command of a learner at its speed bound (3 m/s)
+    # exceeds it. With the environment's box at (8, 12) it arrives whole, in that box's units.
+    cfg = CFG.replace(target_motion={"kind": "constant", "speed": 0.3})
+    big = (8.0, 12.0)
+    env = _Recording(cfg.replace(action_scale=big), num_envs=2, seed=3)
+    venv = EstimatedVecEnv(env, cfg, command_scale=big)
+    assert np.array_equal(venv.estimator.bound, big)  # the dead reckoning saturates where the world does
+    venv.reset()
+    real = []
+    for _ in range(8):
+        act = np.tile([1.0, 0.0], (venv.num_envs, 1))  # full speed ahead, no turn
+        ctx = venv._ctx
+        shadow = copy.deepcopy(venv.estimator)  # what the command will be, computed aside
+        real.append(shadow.command(np.clip(act, -1, 1) * np.array(cfg.action_scale), ctx))
+        venv.step_async(act)
+        np.testing.assert_allclose(env.given * np.array(big), real[-1], rtol=1e-12, atol=1e-12)
+        venv.step_wait()
+    assert np.abs(np.array(real)[..., 0]).max() > cfg.action_scale[0]  # beyond the learner's box
+
+
+def test_command_box_errors():
+    with pytest.raises(ValueError, match=r"action_scale=\(3.0, 5.0\) is not the command's \(8.0, 12.0\)"):
+        EstimatedVecEnv(EnclosingVecEnv(CFG, num_envs=1, seed=0), CFG, command_scale=(8.0, 12.0))
+    env = EnclosingVecEnv(CFG.replace(action_scale=(8.0, 12.0)), num_envs=1, seed=0)
+    for bad in ((8.0,), (8.0, -1.0), (float("nan"), 1.0)):
+        with pytest.raises(ValueError, match="command_scale="):
+            EstimatedVecEnv(env, CFG, command_scale=bad)
+
+
+def test_train_with_a_command_box_records_it(tmp_path):
+    from enclosing_env.training.sb3 import train
+
+    with pytest.raises(ValueError, match="command_scale=.* needs estimator"):
+        train(CFG, tmp_path / "x", total_timesteps=100, command_scale=(8.0, 12.0))
+    with pytest.raises(ValueError, match="action_scale"):
+        train(CFG, tmp_path / "y", total_timesteps=100, estimator={}, command_scale=(80.0, 12.0))
+    out = tmp_path / "run"
+    rc = main(["train", "--conditions", "ideal,moving", "--estimator", "{}", "--command-scale", "8", "12",
+               "--n-envs", "4", "--timesteps", "1500", "--algo-kwargs", '{"n_steps": 32, "batch_size": 128}',
+               "--eval-freq", "0", "--eval-episodes", "4", "--eval-max-time", "2", "--checkpoint-freq", "0",
+               "--max-time", "2", "--quiet", "--out", str(out)])
+    assert rc == 0
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["command_scale"] == [8.0, 12.0]
+    assert meta["env"]["action_scale"] == list(CFG.action_scale)  # the learner's box is unchanged
+    assert isinstance(load_controller(out), Estimator)

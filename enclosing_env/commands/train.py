@@ -35,6 +35,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", type=json_object, default=None, metavar="JSON",
                    help="train behind the onboard estimator (policies.estimator) with these parameters, '{}' "
                         "for its defaults; recorded in config.json, so the model is evaluated behind it too")
+    p.add_argument("--command-scale", type=float, nargs=2, default=None, metavar=("V", "OMEGA"),
+                   help="with --estimator: the environments' action box for the real command (m/s, rad/s), when "
+                        "it must exceed the learner's --action-scale (the estimator's speed-up)")
     p.add_argument("--algo-kwargs", type=json_object, default=None,
                    help="JSON object of algorithm arguments (SB3 constructor / RLlib PPOConfig.training)")
     p.add_argument("--checkpoint-freq", type=nonneg_int, default=2_000_000,
@@ -95,8 +98,10 @@ def run(args: argparse.Namespace) -> int:
 
         parse_conditions(args.eval_conditions)
     if args.backend == "rllib":
-        if conditions is not None or args.init_model is not None or args.estimator is not None:
-            raise ValueError("--conditions, --init-model and --estimator are available with --backend sb3 only")
+        if conditions is not None or args.init_model is not None or args.estimator is not None \
+                or args.command_scale is not None:
+            raise ValueError("--conditions, --init-model, --estimator and --command-scale are available with "
+                             "--backend sb3 only")
         return _run_rllib(args, config)
     from ..training.sb3 import _algorithm_class, train
 
@@ -111,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
                     eval_seed=args.eval_seed, eval_freq=args.eval_freq, eval_max_time=args.eval_max_time,
                     checkpoint_freq=args.checkpoint_freq, tensorboard=args.tensorboard, progress=not args.quiet,
                     conditions=conditions, eval_conditions=args.eval_conditions, init_model=args.init_model,
-                    estimator=args.estimator)
+                    estimator=args.estimator,
+                    command_scale=None if args.command_scale is None else tuple(args.command_scale))
     with (run_dir / "learning_curve.csv").open(newline="") as fh:
         last = {k: float(v) for k, v in list(csv.DictReader(fh))[-1].items()}
     print(f"{args.algo} learned, " + learned_summary(last))

@@ -10,7 +10,11 @@ evaluation, so a policy trained here and run as ``Estimator(policy, config, para
 same observations.
 
 * The dead reckoning moves by the command as the environment applies it: normalised actions are
-  clipped to [−1, 1], so the estimator's ``bound`` is the action scale here.
+  clipped to [−1, 1], so the estimator's ``bound`` is the environment's action scale here.
+* ``command_scale``: the action scale of ``venv`` (its configuration's ``action_scale``) when it
+  differs from the learner's (``config.action_scale``). The learner's action keeps its box, the
+  real command may then leave it: the estimator's speed-up around a moving target commands about
+  3.5× the orbit speed, which the learner's box (3 m/s for the committed policies) would clip.
 * A slot whose episode ended restarts its estimates; its ``terminal_observation`` (SB3 bootstraps
   truncated episodes from it) is what the estimator would have shown at that instant.
 
@@ -36,13 +40,30 @@ class _NoInner:
 class EstimatedVecEnv(VecEnvWrapper):
     """``venv`` seen through the estimator (module docstring)."""
 
-    def __init__(self, venv: VecEnv, config: EnclosingConfig, params: EstimatorParams | None = None) -> None:
+    def __init__(self, venv: VecEnv, config: EnclosingConfig, params: EstimatorParams | None = None,
+                 command_scale: tuple[float, float] | None = None) -> None:
         super().__init__(venv)
         self.estimator = Estimator(_NoInner(), config, params)
         scale = np.array(config.action_scale or (config.v_max, config.omega_max), dtype=np.float64)
         self._scale = scale
+        if command_scale is None:
+            self._command = scale
+        else:
+            cmd = np.asarray(command_scale, dtype=np.float64)
+            if cmd.shape != (2,) or not np.all(np.isfinite(cmd)) or not np.all(cmd > 0):
+                raise ValueError(f"command_scale={command_scale!r} is invalid: must be two finite numbers > 0 (v, ω)")
+            if config.action_mode != "normalized":
+                raise ValueError(f"command_scale={command_scale!r} needs action_mode='normalized', not "
+                                 f"{config.action_mode!r}")
+            self._command = cmd
+        inner = getattr(venv, "config", None)  # EnclosingVecEnv and MixtureVecEnv hold theirs
+        if isinstance(inner, EnclosingConfig) and inner.action_mode == "normalized":
+            box = tuple(float(x) for x in (inner.action_scale or (inner.v_max, inner.omega_max)))
+            if box != tuple(self._command.tolist()):
+                raise ValueError(f"the wrapped environment's action_scale={box!r} is not the command's "
+                                 f"{tuple(self._command.tolist())!r} (give command_scale= the environment's)")
         if config.action_mode == "normalized":
-            self.estimator.bound = scale
+            self.estimator.bound = self._command
         self._ctx: tuple[np.ndarray, ...] | None = None
 
     def _show(self, obs: np.ndarray) -> np.ndarray:
@@ -57,7 +78,7 @@ class EstimatedVecEnv(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * self._scale
         real = self.estimator.command(a, self._ctx)
-        self.venv.step_async(real / self._scale)
+        self.venv.step_async(real / self._command)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rew, dones, infos = self.venv.step_wait()

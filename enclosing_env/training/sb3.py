@@ -294,7 +294,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
           log_std_init: float = -0.5, lr_schedule: str = "linear",
           conditions: Sequence[str] | str | None = None,
           eval_conditions: Sequence[str] | str | None = None, init_model: str | Path | None = None,
-          estimator: dict[str, Any] | None = None) -> Path:
+          estimator: dict[str, Any] | None = None, command_scale: tuple[float, float] | None = None) -> Path:
     """Train an SB3 algorithm with parameter sharing; returns the run directory.
 
     ``total_timesteps`` counts agent-steps (one per robot per environment step), as SB3 counts
@@ -307,6 +307,9 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     parameters of ``policies.estimator.Estimator`` (``{}``: its defaults) — the learner trains
     behind it (``training.estimated.EstimatedVecEnv``), its evaluations run behind it, and the
     run's config.json records them so that ``load_controller`` puts the model behind it too.
+    ``command_scale`` (with ``estimator``): the environments' action box (v, ω) for the real
+    command, when it must exceed the learner's ``config.action_scale`` (the estimator's speed-up
+    around a moving target); the learner's actions keep ``config.action_scale``.
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -333,6 +336,11 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
 
         from ..policies.estimator import EstimatorParams
         est_params = EstimatorParams.of(estimator)
+    if command_scale is not None:
+        if est_params is None:
+            raise ValueError(f"command_scale={command_scale!r} needs estimator (the command is the estimator's)")
+        command_scale = (float(command_scale[0]), float(command_scale[1]))
+        config.replace(action_scale=command_scale)  # a bad box fails here, before anything is written
     source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
     kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
@@ -354,17 +362,20 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
         meta["init_model"] = str(init_model)
     if est_params is not None:
         meta["estimator"] = asdict(est_params)
+    if command_scale is not None:
+        meta["command_scale"] = list(command_scale)
     if conds is not None:
         sizes = [len(a) for a in np.array_split(np.arange(n_envs), len(conds))]
         meta["conditions"] = describe(conds, sizes)
         meta["eval_conditions"] = list(dict.fromkeys(val or conds))
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2, default=str))
 
-    venv = (EnclosingVecEnv(config, num_envs=n_envs, seed=seed) if conds is None
-            else MixtureVecEnv(config, conds, num_envs=n_envs, seed=seed))
+    env_cfg = config if command_scale is None else config.replace(action_scale=command_scale)
+    venv = (EnclosingVecEnv(env_cfg, num_envs=n_envs, seed=seed) if conds is None
+            else MixtureVecEnv(env_cfg, conds, num_envs=n_envs, seed=seed))
     if est_params is not None:
         from .estimated import EstimatedVecEnv
-        venv = EstimatedVecEnv(venv, config, est_params)
+        venv = EstimatedVecEnv(venv, config, est_params, command_scale)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=kwargs.get("gamma", 0.99))
     model = algo_cls("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
