@@ -49,13 +49,14 @@ class EstimatedVecEnv(VecEnvWrapper):
         if command_scale is None:
             self._command = scale
         else:
-            cmd = np.asarray(command_scale, dtype=np.float64)
-            if cmd.shape != (2,) or not np.all(np.isfinite(cmd)) or not np.all(cmd > 0):
-                raise ValueError(f"command_scale={command_scale!r} is invalid: must be two finite numbers > 0 (v, ω)")
             if config.action_mode != "normalized":
                 raise ValueError(f"command_scale={command_scale!r} needs action_mode='normalized', not "
                                  f"{config.action_mode!r}")
-            self._command = cmd
+            try:  # the configuration's own check of an action box (a pair within (0, v̄] × (0, ω̄])
+                box = config.replace(action_scale=command_scale).action_scale
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"command_scale={command_scale!r} is invalid ({err})") from None
+            self._command = np.array(box, dtype=np.float64)
         inner = getattr(venv, "config", None)  # EnclosingVecEnv and MixtureVecEnv hold theirs
         if isinstance(inner, EnclosingConfig) and inner.action_mode == "normalized":
             box = tuple(float(x) for x in (inner.action_scale or (inner.v_max, inner.omega_max)))

@@ -339,8 +339,11 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     if command_scale is not None:
         if est_params is None:
             raise ValueError(f"command_scale={command_scale!r} needs estimator (the command is the estimator's)")
-        command_scale = (float(command_scale[0]), float(command_scale[1]))
-        config.replace(action_scale=command_scale)  # a bad box fails here, before anything is written
+        # the environments' configuration; a bad box fails here, before anything is written
+        env_cfg = config.replace(action_scale=command_scale)
+        command_scale = env_cfg.action_scale
+    else:
+        env_cfg = config
     source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
     kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
@@ -370,7 +373,6 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
         meta["eval_conditions"] = list(dict.fromkeys(val or conds))
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2, default=str))
 
-    env_cfg = config if command_scale is None else config.replace(action_scale=command_scale)
     venv = (EnclosingVecEnv(env_cfg, num_envs=n_envs, seed=seed) if conds is None
             else MixtureVecEnv(env_cfg, conds, num_envs=n_envs, seed=seed))
     if est_params is not None:
