@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from enclosing_env.core.config import EnclosingConfig
-from enclosing_env.core.observation import layout_for
+from enclosing_env.core.observation import RL_FIELDS, layout_for, rl_features
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.evaluation import evaluate
 from enclosing_env.policies.estimator import Estimator, EstimatorParams, _dominant, _random_walk, _walk_gain
@@ -339,3 +339,55 @@ def test_a_manoeuvring_target_raises_the_allowed_acceleration():
     still = Estimator(Recorder(CFG), CFG, sigma_d=0.01, sigma_alpha=0.01)
     _roll(CFG, still, 200)
     assert np.median(est.nis) > 10 * max(np.median(still.nis), 1e-3)
+
+
+def test_the_phase_lead_shows_the_range_a_fraction_of_a_period_ahead_while_sped_up():
+    cfg = CFG.replace(obs_extras=("rates", "age", "nearest"), target_motion={"kind": "constant", "speed": 0.3})
+    lay = layout_for(cfg)
+    weights = np.array([[1.0, 1.0], [1.0, 0.5], [0.0, 1.0], [1.0, 0.0], [0.5, 1.0]])  # per robot
+    inner = make_policy("hybrid", cfg)
+    plain, ahead = Estimator(inner, cfg, lead=0.0), Estimator(inner, cfg, lead=0.6)
+    for est in (plain, ahead):  # the speed-up's weights held fixed, so the shift's factor is known
+        est._boost = lambda on, o, d_hat, speed_t: np.where(on[:, None], np.tile(weights, (2, 1)), 0.0)
+    derived = {"in_range", "d_target", "y_e_norm", "y_e_fine", "sin_theta_e", "cos_theta_e", "theta_e_fine",
+               "far_field", "in_d0", "d0_margin_fine"}
+    same = [i for i, f in enumerate(lay.fields) if f not in derived]
+    sim = BatchSim(cfg, 2, split="validation")
+    obs = sim.reset(seed=4)
+    shifts, rates, on = [], [], []
+    target_before, applied = sim.target_position.copy(), np.zeros((2 * cfg.n_agents, 2))
+    for _ in range(120):
+        o = np.asarray(obs, np.float64).reshape(-1, lay.dim)
+        # the true range rate at this instant, under the command in force: r̂·(v_T − v·e(θ))
+        pose = sim.state.reshape(-1, 3)
+        v_t = np.repeat((sim.target_position - target_before) / cfg.dt, cfg.n_agents, axis=0)
+        rel = np.repeat(sim.target_position, cfg.n_agents, axis=0) - pose[:, :2]
+        w = v_t - applied[:, :1] * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=-1)
+        rates.append((rel * w).sum(axis=1) / np.hypot(rel[:, 0], rel[:, 1]))
+        seen, ctx = plain.observe(o)
+        seen_ahead, ctx_ahead = ahead.observe(o)
+        a = np.asarray(inner.act(seen.astype(np.float32)), np.float64).reshape(-1, 2)
+        cmd = plain.command(a, ctx)
+        ahead.command(a, ctx_ahead)  # the same action: both estimators stay in one state
+        shifts.append(seen_ahead[:, lay["d_target"]] - seen[:, lay["d_target"]])
+        on.append(ctx[3])  # sensed, tracked and moving faster than the target: sped up
+        # what does not depend on the range is unchanged; what does follows the range shown
+        np.testing.assert_array_equal(seen_ahead[:, same], seen[:, same])
+        np.testing.assert_allclose(seen_ahead[:, lay["y_e_norm"]:lay["y_e_norm"] + len(RL_FIELDS)],
+                                   rl_features(seen_ahead[:, :10], cfg.R), atol=1e-6)
+        target_before, applied = sim.target_position.copy(), plain.applied.copy()  # saturated, as the robots
+        obs = sim.step(cmd.reshape(np.shape(obs)[:-1] + (2,))).obs
+    # once the target's velocity is known
+    shifts, rates, on = np.array(shifts[60:]), np.array(rates[60:]), np.array(on[60:])
+    factor = 0.6 * cfg.dt * np.tile(weights.prod(axis=1), 2) * on
+    assert on.mean() > 0.5 and np.abs(rates[on]).max() > 0.5  # the robots do move radially, sped up
+    np.testing.assert_allclose(shifts, factor * rates, atol=1e-4)
+    assert not shifts[factor == 0.0].any()  # no speed-up, no lead
+
+
+def test_the_lead_is_checked():
+    assert EstimatorParams().lead == 0.2  # a fifth of a control period (chosen on validation starts)
+    with pytest.raises(ValueError, match="lead=-0.1"):
+        EstimatorParams(lead=-0.1)
+    with pytest.raises(ValueError, match="lead=1.5"):
+        EstimatorParams(lead=1.5)  # beyond the next reading

@@ -88,6 +88,16 @@ rise only over ``speedup_rise`` s (the extra speed is added after the inner cont
 any safety filter inside it, so it is withheld wherever a robot is not settled or has a robot
 near).
 
+**Phase lead while sped up** (``lead`` = λ control periods, default 0.2). At the sped-up orbit
+(about 6 m/s) the inner controller's radius-and-heading loop rings with a period of four control
+steps, and a random-walk target's episodes fail on single samples of that ringing. While sped up
+the inner controller is shown the range λ·dt ahead, d̂ + λ·dt·w_moving·w_room·ḋ, with ḋ = r̂·(v̂_T −
+v·e(θ)) from the filter and the last command (nowhere else is anything shown changed, but the
+features computed from d). This is derivative feedback on the range through the robot's own last
+turn, so it has a limit: its gain per control step grows as λ·dt²·v·∂ω/∂d, and beyond about 0.3 of
+a period the loop flips (period two, θ_e ≈ 0.24 rad) around a constant target; 0.2 was chosen on
+validation starts (README's log).
+
 The estimator reads and returns the inner controller's own observation layout (``self.config``
 is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
 
@@ -145,6 +155,7 @@ class EstimatorParams:
     speedup_rise: float = 5.0     # the time (s) the free-to-speed-up weight takes to rise from 0 to 1
     speedup_v0: float = 0.05      # estimated target speed (m/s) below which there is no speed-up …
     speedup_v1: float = 0.15      # … full speed-up from this one (averaged with the speed)
+    lead: float = 0.2             # while sped up, the range shown this many control periods ahead, in [0, 1]
 
     def __post_init__(self) -> None:
         for name in ("sigma_d", "sigma_alpha", "accel", "accel_time", "sigma_min"):
@@ -166,6 +177,8 @@ class EstimatorParams:
         for name in ("meas_noise_time", "odo_v", "odo_omega", "speedup_near", "speedup_v0", "drift_margin",
                      "drift_ratio"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0))
+        # no further ahead than the next reading
+        object.__setattr__(self, "lead", check_param("lead", self.lead, low=0.0, high=1.0))
         for name in ("odo_time", "speedup_time", "speedup_band", "speedup_clear", "speedup_rise"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
         object.__setattr__(self, "odo_nis", check_param("odo_nis", self.odo_nis, low=2.0, low_open=True))
@@ -534,8 +547,15 @@ class Estimator:
         moving = ok & (np.abs(v_prev) > 2.0 * speed_t)
         th_v = np.where(moving, np.arctan2(uy, ux), th)
         turn = wrap_angle(th - th_v)  # bearings from θ' = bearings from θ + (θ − θ')
+        boost = self._boost(ok & moving, o, d_hat, speed_t)
+        # ṗ_rel = v·e(θ) − v_T, so −ṗ_rel = (wx, wy) and ḋ = r̂·(−ṗ_rel) seen from the robot
+        wx, wy = vt[:, 0] - v_prev * np.cos(th), vt[:, 1] - v_prev * np.sin(th)
+        dsafe = np.maximum(d_hat, _D_FLOOR)
+        d_rate = (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe
+        # the phase lead: while sped up, the range a fraction of a control period ahead
+        d_show = d_hat + self.params.lead * cfg.dt * boost[:, 0] * boost[:, 1] * d_rate
         out = o.copy()
-        out[:, lay["d_target"]] = np.where(ok, d_hat, o[:, lay["d_target"]])
+        out[:, lay["d_target"]] = np.where(ok, d_show, o[:, lay["d_target"]])
         out[:, lay["alpha_target"]] = np.where(ok, alpha_hat, o[:, lay["alpha_target"]])
         for j, flag in self._bearings:
             out[:, j] = np.where(moving & (o[:, flag] > 0.5), wrap_angle(out[:, j] + turn), out[:, j])
@@ -549,21 +569,18 @@ class Estimator:
                                            o[:, lay["in_range"]])
         # the robot's own clockwise rate around the target over the last step: (r × ṗ_rel)/d²
         mid = th - 0.5 * self.applied[:, 1] * cfg.dt
-        wx, wy = vt[:, 0] - v_prev * np.cos(mid), vt[:, 1] - v_prev * np.sin(mid)  # −ṗ_rel
-        own_rate = np.where(ok, -(rel[:, 0] * wy - rel[:, 1] * wx) / np.maximum(d_hat, _D_FLOOR) ** 2, 0.0)
+        mx, my = vt[:, 0] - v_prev * np.cos(mid), vt[:, 1] - v_prev * np.sin(mid)  # −ṗ_rel
+        own_rate = np.where(ok, -(rel[:, 0] * my - rel[:, 1] * mx) / dsafe ** 2, 0.0)
         gaps = self._smooth_gaps(o[:, lay["has_neighbour"]] > 0.5, o[:, [lay["psi_minus"], lay["psi_plus"]]],
                                  own_rate)
         out[:, lay["psi_minus"]], out[:, lay["psi_plus"]] = gaps[:, 0], gaps[:, 1]
         if self._rl is not None:
             out[:, self._rl:self._rl + len(RL_FIELDS)] = rl_features(out[:, :10], cfg.R)
-        if "d_target_rate" in lay.fields:
-            # ṗ_rel = v·e(θ) − v_T; ḋ = r̂·(−ṗ_rel) seen from the robot, α̇ = (r × −ṗ_rel)/d² − θ̇'
-            wx, wy = vt[:, 0] - v_prev * np.cos(th), vt[:, 1] - v_prev * np.sin(th)
-            dsafe = np.maximum(d_hat, _D_FLOOR)
-            out[:, lay["d_target_rate"]] = np.where(ok, (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe, 0.0)
+        if "d_target_rate" in lay.fields:  # α̇ = (r × −ṗ_rel)/d² − θ̇'
+            out[:, lay["d_target_rate"]] = np.where(ok, d_rate, 0.0)
             out[:, lay["alpha_target_rate"]] = np.where(
                 ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
-        return out, (th, th_v, vt, moving, d_hat, self._boost(ok & moving, o, d_hat, speed_t))
+        return out, (th, th_v, vt, moving, d_hat, boost)
 
     def _boost(self, on: np.ndarray, o: np.ndarray, d_hat: np.ndarray, speed_t: np.ndarray) -> np.ndarray:
         """The speed-up's two weights (M, 2), each in [0, 1] and ramped, not switched: how clearly
