@@ -47,7 +47,7 @@ def _roll(config, est, steps, B=4, seed=3):
 @pytest.mark.parametrize("compensate, atol", [(False, 2e-5), (True, 2e-4)])
 def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
     rec = Recorder(CFG)
-    est = Estimator(rec, CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=compensate)
+    est = Estimator(rec, CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=compensate, radial_time=0.0)  # readings only
     _, _, raw = _roll(CFG, est, 60)
     lay = layout_for(CFG)
     keep = [i for i, f in enumerate(lay.fields) if f not in ("d_target_rate", "alpha_target_rate")]
@@ -60,7 +60,8 @@ def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
 def test_noisy_range_and_bearing_are_filtered():
     cfg = CFG.replace(sensor_noise={"d": 0.05, "alpha": 0.05, "psi": 0.0})
     rec = Recorder(cfg)
-    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0, psi_noise_ref=0.0)
+    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0, psi_noise_ref=0.0,
+                    radial_time=0.0)  # the filter's estimate alone
     _, truth, raw = _roll(cfg, est, 250, B=8)
     lay = layout_for(cfg)
     seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
@@ -218,7 +219,7 @@ def test_the_walk_gain_is_the_steady_state_kalman_gain():
 
 def test_drift_of_the_dead_reckoning_is_detected_within_seconds_and_not_under_sensor_noise():
     act = CFG.replace(actuator_noise={"v": 0.1, "omega": 0.1})
-    est = Estimator(Recorder(act), act, odo_nis=1e9)  # the drift test alone, not the NIS's
+    est = Estimator(Recorder(act), act, odo_nis=1e9, radial_time=0.0)  # the drift test alone, not the NIS's
     _roll(act, est, 150, B=8)
     assert est.odo_on.mean() > 0.95  # 5 s of readings, then a walk far above the white part
     walk, white = est.drift()
@@ -391,3 +392,47 @@ def test_the_lead_is_checked():
         EstimatorParams(lead=-0.1)
     with pytest.raises(ValueError, match="lead=1.5"):
         EstimatorParams(lead=1.5)  # beyond the next reading
+
+
+class Still:
+    """An inner controller whose robots stand still."""
+
+    def act(self, obs):
+        return np.zeros(np.shape(obs)[:-1] + (2,), np.float32)
+
+
+def test_the_radial_integral_adds_up_the_offset_from_the_circle_within_its_band():
+    lay = layout_for(CFG)
+    est = Estimator(Still(), CFG, radial_time=2.0, radial_band=1.0, radial_max=0.05, psi_gain=1.0, psi_noise_ref=0.0)
+    sim = BatchSim(CFG, 4, split="validation")
+    obs = sim.reset(seed=5)
+    d = np.asarray(sim.measurements.d, np.float64).reshape(-1)  # the robots stand still: d is fixed
+    err = d - CFG.R
+    assert (np.abs(err) <= 1.0).any() and (np.abs(err) > 1.0).any()
+    for k in range(1, 41):
+        o = np.asarray(obs, np.float64).reshape(-1, lay.dim)
+        seen, ctx = est.observe(o)
+        est.command(np.zeros((len(o), 2)), ctx)
+        # d̂ is the reading (a still robot, exact readings); the shown range adds the clipped sum
+        want = np.where(np.abs(err) <= 1.0, np.clip(k * CFG.dt / 2.0 * err, -0.05, 0.05), 0.0)
+        np.testing.assert_allclose(seen[:, lay["d_target"]] - o[:, lay["d_target"]], want, atol=1e-5)
+        obs = sim.step(np.zeros(np.shape(obs)[:-1] + (2,))).obs
+    off = Estimator(Still(), CFG, radial_time=0.0)
+    seen, _ = off.observe(np.asarray(sim.reset(seed=5), np.float64).reshape(-1, lay.dim))
+    np.testing.assert_allclose(seen[:, lay["d_target"]], np.asarray(sim.measurements.d).reshape(-1), atol=1e-5)
+
+
+def test_the_radial_integral_removes_the_two_robot_offset_of_the_learned_law():
+    from enclosing_env.training.sb3 import load_controller
+    from enclosing_env.training.task import evaluation_config
+
+    c = load_controller(MODELS / "ppo_world_estimator")
+    cfg = evaluation_config(c.config, init="in_range", max_time=40.0, n_agents=3,
+                            failures={"mode": "vanish", "count": 1, "time": (10.0, 15.0)})
+    steady = {}
+    for rt in (0.0, 5.0):
+        ctrl = Estimator(c.inner, c.config, **{**c.params.__dict__, "radial_time": rt})
+        steady[rt] = evaluate(ctrl, cfg, 4, seed=3, split="validation").columns["steady_y_error"]
+    # with two robots left the network alone keeps about 2 cm outside the circle
+    assert np.min(steady[0.0]) > 0.015
+    assert np.max(steady[5.0]) < 0.002

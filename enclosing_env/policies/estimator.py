@@ -98,6 +98,12 @@ turn, so it has a limit: its gain per control step grows as λ·dt²·v·∂ω/�
 a period the loop flips (period two, θ_e ≈ 0.24 rad) around a constant target; 0.2 was chosen on
 validation starts (README's log).
 
+**Integral action on the radius** (``radial_time`` = T_I s, default 5; 0: off). A learned law
+can hold a steady radial offset where it was not trained (two robots left: about 2 cm outside
+the circle; 30 robots: about 6 mm). Each robot within ``radial_band`` of the circle adds
+b ← b + (dt/T_I)·(d̂ − R) (clipped to ±``radial_max``; b = 0 beyond the band or without the target)
+to the range it shows, so the inner controller settles where d̂ = R.
+
 The estimator reads and returns the inner controller's own observation layout (``self.config``
 is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
 
@@ -156,6 +162,9 @@ class EstimatorParams:
     speedup_v0: float = 0.05      # estimated target speed (m/s) below which there is no speed-up …
     speedup_v1: float = 0.15      # … full speed-up from this one (averaged with the speed)
     lead: float = 0.2             # while sped up, the range shown this many control periods ahead, in [0, 1]
+    radial_time: float = 5.0      # integral time (s) of the radial offset added to the range shown; 0: off
+    radial_band: float = 0.1      # … integrated within |d̂ − R| <= this (m), forgotten beyond
+    radial_max: float = 0.05      # … and at most this (m) either way
 
     def __post_init__(self) -> None:
         for name in ("sigma_d", "sigma_alpha", "accel", "accel_time", "sigma_min"):
@@ -179,6 +188,8 @@ class EstimatorParams:
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0))
         # no further ahead than the next reading
         object.__setattr__(self, "lead", check_param("lead", self.lead, low=0.0, high=1.0))
+        for name in ("radial_time", "radial_band", "radial_max"):
+            object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0))
         for name in ("odo_time", "speedup_time", "speedup_band", "speedup_clear", "speedup_rise"):
             object.__setattr__(self, name, check_param(name, getattr(self, name), low=0.0, low_open=True))
         object.__setattr__(self, "odo_nis", check_param("odo_nis", self.odo_nis, low=2.0, low_open=True))
@@ -307,6 +318,7 @@ class Estimator:
         self.odo_on[rows] = False
         self.v_slow[rows] = 0.0
         self.room[rows] = 0.0
+        self.radial[rows] = 0.0
         self.psi_on[rows] = False
         self.psi_count[rows] = 0
 
@@ -321,6 +333,7 @@ class Estimator:
         self.odo_on = np.zeros(M, dtype=bool)  # actuation noise detected
         self.v_slow = np.zeros(M)             # the virtual speed, averaged over speedup_time
         self.room = np.zeros(M)               # how free the robot is to speed up (rise-limited)
+        self.radial = np.zeros(M)             # the integrated radial offset (m)
         self.psi = np.zeros((M, 2))
         self.psi_on = np.zeros(M, dtype=bool)
         self.nu = np.zeros((M, 2))            # clockwise rates of the robots behind and ahead (rad/s)
@@ -554,6 +567,13 @@ class Estimator:
         d_rate = (rel[:, 0] * wx + rel[:, 1] * wy) / dsafe
         # the phase lead: while sped up, the range a fraction of a control period ahead
         d_show = d_hat + self.params.lead * cfg.dt * boost[:, 0] * boost[:, 1] * d_rate
+        prm = self.params
+        if prm.radial_time > 0.0:  # integral action on the radius: a steady offset is shown, so removed
+            err = d_hat - cfg.R
+            near = ok & (np.abs(err) <= prm.radial_band)
+            self.radial = np.where(near, np.clip(self.radial + cfg.dt / prm.radial_time * err, -prm.radial_max,
+                                                 prm.radial_max), 0.0)
+            d_show = d_show + self.radial
         out = o.copy()
         out[:, lay["d_target"]] = np.where(ok, d_show, o[:, lay["d_target"]])
         out[:, lay["alpha_target"]] = np.where(ok, alpha_hat, o[:, lay["alpha_target"]])
