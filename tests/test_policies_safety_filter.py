@@ -83,6 +83,67 @@ def test_z0_and_d0_edge():
     np.testing.assert_allclose(outside, [[3.0, 0.0]])
 
 
+def _arc_target_distances(a, d, bearing, k=200):
+    t = np.linspace(0, 0.1, k)
+    v, w = a
+    x = v * t if abs(w) < 1e-9 else v * np.sin(w * t) / w
+    y = 0 * t if abs(w) < 1e-9 else v * (1 - np.cos(w * t)) / w
+    return np.hypot(x - d * np.cos(bearing), y - d * np.sin(bearing))
+
+
+@settings(max_examples=80, deadline=None)
+@given(edge=st.sampled_from(["d0", "z0"]), depth=st.floats(0.0, 0.049), bearing=st.floats(-np.pi, np.pi),
+       v=st.floats(-3.0, 3.0), w=st.floats(-5.0, 5.0))
+def test_a_robot_at_an_edge_retreats_from_it(edge, depth, bearing, v, w):
+    # within the edge bands (D0: 0.1 m inside 2R = 6 m; Z0: 0.05 m outside r0 = 0.25 m) the applied
+    # arc moves the robot away from the edge by retreat·dt = 0.05 m wherever a candidate can (every
+    # bearing but near the robot's side), by at least 0.03 m everywhere, and never towards the edge
+    flt = SafetyFilter(Constant(v, w, layout_for(CFG).dim), CFG, remember=0.0)
+    d = 6.0 - 0.05 - depth if edge == "d0" else 0.25 + 0.001 + depth
+    a = flt.act(_obs(flt, d_target=d, alpha_target=bearing))[0]
+    dist = _arc_target_distances(a, d, bearing)
+    gain = d - dist[-1] if edge == "d0" else dist[-1] - d
+    assert gain >= 0.03
+    if abs(np.cos(bearing)) >= 0.1:
+        assert gain >= 0.05 - 1e-9
+    if edge == "d0":
+        assert dist.max() <= d + 1e-3
+    else:
+        assert dist.min() >= d - 1e-3
+
+
+def test_a_robot_turning_on_the_spot_at_an_edge_reverses_and_off_the_edges_nothing_changes():
+    # the start traced in the log: 60 mm inside D0's edge with the target behind it to the left, the
+    # inner law turning on the spot; the filter backs the robot towards the target instead
+    flt = SafetyFilter(Constant(0.0, -3.0, layout_for(CFG).dim), CFG, remember=0.0)
+    a = flt.act(_obs(flt, d_target=5.94, alpha_target=1.9))[0]
+    assert a[0] < 0.0
+    assert 5.94 - _arc_target_distances(a, 5.94, 1.9)[-1] >= 0.05 - 1e-9
+    off = SafetyFilter(Constant(0.0, -3.0, layout_for(CFG).dim), CFG, remember=0.0, retreat=0.0)
+    np.testing.assert_allclose(off.act(_obs(off, d_target=5.94, alpha_target=1.9)), [[0.0, -3.0]])
+    # a robot neither near D0's edge nor near Z0 gets the same action whether the retreat is on or off
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        d, b = rng.uniform(0.31, 5.89), rng.uniform(-np.pi, np.pi)
+        fields = dict(d_target=d, alpha_target=b, nearest_flag=1.0, nearest_distance=rng.uniform(0.05, 1.0),
+                      nearest_bearing=rng.uniform(-np.pi, np.pi))
+        inner = Constant(rng.uniform(-3, 3), rng.uniform(-5, 5), layout_for(CFG).dim)
+        on, off = SafetyFilter(inner, CFG), SafetyFilter(inner, CFG, retreat=0.0)
+        np.testing.assert_array_equal(on.act(_obs(on, **fields)), off.act(_obs(off, **fields)))
+
+
+@pytest.mark.parametrize("retreat, exits", [(0.0, 1), (0.5, 0)])
+def test_the_retreat_keeps_a_robot_in_d0_as_the_target_walks_away(retreat, exits):
+    # physics resolution: a robot 60 mm inside D0's edge turning on the spot while the target moves
+    # away from it at 0.3 m/s leaves D0 within 0.2 s; retreating, it stays
+    start = np.array([[5.94, 0.0, np.pi - 1.9], [-3.0, 0.5, 0.0]])  # the target 1.9 rad to its left
+    cfg = CFG.replace(n_agents=2, init="given", initial_state=start, max_time=1.0,
+                      target_motion={"kind": "constant", "speed": 0.3, "heading": np.pi})
+    flt = SafetyFilter(Constant(0.0, -3.0, layout_for(cfg).dim), cfg, remember=0.0, retreat=retreat)
+    row = evaluate(flt, flt.config, 1, seed=0).rows()[0]
+    assert row["d0_exits"] == exits
+
+
 def test_parameters_are_checked():
     inner = Constant(1.0, 0.0, layout_for(CFG).dim)
     with pytest.raises(ValueError, match="d_min"):
@@ -99,6 +160,8 @@ def test_parameters_are_checked():
         SafetyFilter(inner, CFG, neighbours=-0.1)
     with pytest.raises(ValueError, match="d_hard"):
         SafetyFilter(inner, CFG, d_hard=float("nan"))
+    with pytest.raises(ValueError, match="retreat=-0.5"):
+        SafetyFilter(inner, CFG, retreat=-0.5)
 
 
 def test_the_angular_neighbours_are_obstacles_too():

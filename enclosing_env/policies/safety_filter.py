@@ -34,6 +34,19 @@ The filter applies the safe candidate closest to the inner action (cost |Δv|/v�
 |Δω|/ω̄); standing still is always safe (no distance changes), so one always exists. The inner
 action is kept whenever it is safe.
 
+**Retreat from an edge** (``retreat`` > 0, m/s, the default 0.5; 0: off). The two edge bounds
+hold the current distance to a target taken as fixed. A target that moves carries the edge with
+it, and before the robot knows the target's velocity (its first readings; an ``Estimator`` shows
+the world in the target's frame only once it does) a robot standing at an edge is overtaken by
+it: the inner law, with the target beside or behind it, turns on the spot, and left D0 or
+entered Z0 in 0.5–1 % of episodes with a target moving at 0.3 m/s (README's log). So a robot in
+D0 within ``d0_margin`` of its edge, or within ``z0_margin`` of Z0, is offered ``RETREAT_SPEEDS``
+candidates as well (forward and reversing, straight or turning either way at ``turn``) and keeps
+only the safe candidates whose arc ends at least ``retreat`` · dt farther from that edge, else
+the safe ones that retreat most (every bearing but about the robot's side allows the full
+retreat at the default scales). A target slower than ``retreat`` then cannot catch it. Away from
+both edges the filter acts as without it.
+
 **Memory of still robots** (``remember`` > 0, the default: the radius, m; 0: off). The reading
 names only the nearest robot, so a robot queued behind a stalled one forgets the stalled robot as
 soon as a third robot comes nearer from behind, and drives into it (every near collision around
@@ -82,9 +95,10 @@ from ._common import check_param, reset_inner
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
 #: memory radius (m), still tolerance (m), the angular neighbours' band (m; 0: not guarded), the
-#: barrier's rate and its floor (m)).
+#: barrier's rate and its floor (m), the retreat speed at an edge (m/s; 0: off)).
 FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3,
-                                         remember=1.0, still_tol=0.02, neighbours=0.35, gamma=0.1, d_hard=0.1)
+                                         remember=1.0, still_tol=0.02, neighbours=0.35, gamma=0.1, d_hard=0.1,
+                                         retreat=0.5)
 #: How many still robots each robot remembers.
 MEMORY_SLOTS = 3
 #: A nearest reading within this distance (m) of a remembered robot is that robot.
@@ -93,6 +107,9 @@ MATCH = 0.1
 MEMBER_MARGIN = 0.05
 #: Speed fractions of the candidates (the inner speed times each).
 SPEED_SCALES: tuple[float, ...] = (1.0, 0.75, 0.5, 0.25, 0.0)
+#: Speeds of the retreat candidates, as fractions of the speed scale (negative: reversing); each
+#: straight and turning either way at ``turn`` × the turn-rate scale.
+RETREAT_SPEEDS: tuple[float, ...] = (1.0, 0.5, -1.0, -0.5)
 
 
 def filter_config(config: EnclosingConfig, groups: tuple[str, ...] = ("nearest",)) -> EnclosingConfig:
@@ -143,7 +160,7 @@ class SafetyFilter:
                  w_cost: float = FILTER_DEFAULTS["w_cost"], remember: float = FILTER_DEFAULTS["remember"],
                  still_tol: float = FILTER_DEFAULTS["still_tol"],
                  neighbours: float = FILTER_DEFAULTS["neighbours"], gamma: float = FILTER_DEFAULTS["gamma"],
-                 d_hard: float = FILTER_DEFAULTS["d_hard"]) -> None:
+                 d_hard: float = FILTER_DEFAULTS["d_hard"], retreat: float = FILTER_DEFAULTS["retreat"]) -> None:
         if not callable(getattr(inner, "act", None)):
             raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
         if not isinstance(inner_config, EnclosingConfig):
@@ -160,6 +177,7 @@ class SafetyFilter:
         self.neighbours = check_param("neighbours", neighbours, low=0.0)
         self.gamma = check_param("gamma", gamma, low=0.0, high=1.0)
         self.d_hard = check_param("d_hard", d_hard, low=0.0)
+        self.retreat = check_param("retreat", retreat, low=0.0)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= 1000:
             raise ValueError(f"samples={samples!r} is invalid: must be an integer in [1, 1000]")
         self.samples = int(samples)
@@ -185,7 +203,7 @@ class SafetyFilter:
     def params(self) -> dict[str, float]:
         return dict(d_min=self.d_min, z0_margin=self.z0_margin, d0_margin=self.d0_margin, turn=self.turn,
                     samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol,
-                    neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard)
+                    neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard, retreat=self.retreat)
 
     # ----------------------------------------------------------------- memory
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -275,6 +293,23 @@ class SafetyFilter:
         y = np.where(small, 0.5 * v[..., None] * w[..., None] * t * t, v[..., None] * (1.0 - np.cos(wt)) / safe_w)
         return x, y
 
+    def _retreat(self, ok: np.ndarray, cost: np.ndarray, end: np.ndarray, outer: np.ndarray, inner: np.ndarray,
+                 d: np.ndarray, n_inner: int) -> np.ndarray:
+        """The candidates allowed near an edge (module docstring): a robot in D0 within ``d0_margin``
+        of its edge (``outer``) or within ``z0_margin`` of Z0 (``inner``) keeps only the safe
+        candidates whose arc ends at least ``retreat`` · dt farther from that edge (the retreat
+        candidates included), else the safe ones that retreat most, if any retreats at all.
+        Elsewhere the retreat candidates (columns ``n_inner`` on) are not offered. ``end``: each
+        arc's final distance to the target; ``d``: the current one."""
+        edge = outer | inner
+        gain = np.where(outer[:, None], d[:, None] - end, end - d[:, None])
+        ok = ok & (edge[:, None] | (np.arange(ok.shape[1]) < n_inner))
+        good = ok & (gain >= self.retreat * self.inner_config.dt - 1e-12)
+        best = np.where(ok, gain, -np.inf).max(axis=1)
+        fallback = ok & (gain >= best[:, None] - 1e-12) & (best > 1e-12)[:, None]
+        use = np.where(good.any(axis=1)[:, None], good, fallback)
+        return np.where((edge & use.any(axis=1))[:, None], use, ok)
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)
         if obs.shape[-1] != self._dim:
@@ -290,6 +325,12 @@ class SafetyFilter:
         vc = np.concatenate([v0[:, None] * s, v0[:, None] * s], axis=1)           # (N, C)
         wc = np.concatenate([np.repeat(w0[:, None], len(s), 1),
                              np.repeat((side * self.turn * self._w_bound)[:, None], len(s), 1)], axis=1)
+        n_inner = vc.shape[1]
+        if self.retreat > 0.0:  # the retreat candidates (offered near an edge only, below)
+            ev = np.repeat(np.array(RETREAT_SPEEDS) * self._v_bound, 3)
+            ew = np.tile(np.array([0.0, 1.0, -1.0]) * self.turn * self._w_bound, len(RETREAT_SPEEDS))
+            vc = np.concatenate([vc, np.broadcast_to(ev, (len(v0), len(ev)))], axis=1)
+            wc = np.concatenate([wc, np.broadcast_to(ew, (len(v0), len(ew)))], axis=1)
         x, y = self._arcs(vc, wc)
         ok = np.ones(vc.shape, dtype=bool)
         nn = f["nearest_flag"] > 0.5
@@ -315,6 +356,9 @@ class SafetyFilter:
         ok &= ~inside[:, None] | (dist_t.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, dt_)[:, None] + 1e-9)
         ok[:, len(s) - 1] = True  # standing still (inner turn rate) changes no distance
         cost = np.abs(vc - v0[:, None]) / self._v_bound + self.w_cost * np.abs(wc - w0[:, None]) / self._w_bound
+        if self.retreat > 0.0:
+            ok = self._retreat(ok, cost, dist_t[..., -1], inside & (dt_ > 2.0 * R - self.d0_margin),
+                               sensed & (dt_ < r0 + self.z0_margin), dt_, n_inner)
         pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
         rows = np.arange(len(pick))
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
@@ -323,4 +367,5 @@ class SafetyFilter:
         return out.reshape(lead + (2,))
 
 
-__all__ = ["FILTER_DEFAULTS", "MATCH", "MEMBER_MARGIN", "MEMORY_SLOTS", "SPEED_SCALES", "SafetyFilter", "filter_config"]
+__all__ = ["FILTER_DEFAULTS", "MATCH", "MEMBER_MARGIN", "MEMORY_SLOTS", "RETREAT_SPEEDS", "SPEED_SCALES",
+           "SafetyFilter", "filter_config"]
