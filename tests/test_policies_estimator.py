@@ -1,5 +1,6 @@
 """The onboard estimator: a Kalman filter on the target, smoothed gaps, target-motion compensation."""
 
+import copy
 import json
 import shutil
 from pathlib import Path
@@ -436,3 +437,46 @@ def test_the_radial_integral_removes_the_two_robot_offset_of_the_learned_law():
     # with two robots left the network alone keeps about 2 cm outside the circle
     assert np.min(steady[0.0]) > 0.015
     assert np.max(steady[5.0]) < 0.002
+
+
+class Readings(Recorder):
+    """A recorder that takes the robot's own target readings, as a safety filter does."""
+
+    takes_readings = True
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.readings = []
+
+    def act(self, obs, readings=None):
+        self.readings.append(tuple(np.array(r) for r in readings))
+        return super().act(obs)
+
+
+@pytest.mark.parametrize("world", ["constant", "dropout"])
+def test_the_inner_filter_is_given_the_raw_reading_in_the_frame_it_is_shown(world):
+    over = ({"target_motion": {"kind": "constant", "speed": 0.3}} if world == "constant"
+            else {"sensor_noise": {"dropout": 0.3}})
+    cfg = CFG.replace(**over)
+    lay = layout_for(cfg)
+    rec = Readings(cfg)
+    est = Estimator(rec, cfg)
+    sim = BatchSim(cfg, 3, split="validation")
+    obs = sim.reset(seed=5)
+    est.reset()
+    turned = stale = 0
+    for _ in range(30):
+        o = np.array(obs, np.float64).reshape(-1, lay.dim)
+        _, ctx = copy.deepcopy(est).observe(o)  # the instant act is about to see, on a copy of the state
+        obs = sim.step(est.act(obs)).obs
+        d, a = rec.readings[-1]
+        th, th_v, moving = ctx[0], ctx[1], ctx[3]
+        fresh = (o[:, lay["target_sensed"]] > 0.5) & (o[:, lay["age"]] == 0)
+        np.testing.assert_array_equal(np.isnan(d), ~fresh)
+        np.testing.assert_allclose(d[fresh], o[fresh, lay["d_target"]])
+        want = np.angle(np.exp(1j * (o[:, lay["alpha_target"]] + np.where(moving, th - th_v, 0.0))))
+        np.testing.assert_allclose(np.angle(np.exp(1j * (a - want))), 0.0, atol=1e-12)
+        turned += int((moving & (np.abs(np.angle(np.exp(1j * (th - th_v)))) > 1e-3)).sum())
+        stale += int((~fresh).sum())
+    assert (turned > 0) == (world == "constant")  # a moving target turns the bearings to the virtual heading
+    assert (stale > 0) == (world == "dropout")

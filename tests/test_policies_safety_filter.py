@@ -371,3 +371,49 @@ def test_a_queue_behind_a_detected_stalled_robot_at_physics_resolution(remember)
         assert res["min_distance_min"] >= 0.35 - 1e-9
     else:  # the queued robot forgets the stalled one and is pushed into it
         assert res["min_distance_min"] < 0.1
+
+
+def test_the_edge_bounds_hold_for_the_robots_own_reading_too():
+    # an estimate 1 m off while the reading says the target is 0.4 m dead ahead (Z0 + 0.15 m):
+    # full speed ahead is kept on the estimate alone, refused on the reading
+    flt = SafetyFilter(Constant(3.0, 0.0, layout_for(CFG).dim), CFG, remember=0.0)
+    o = _obs(flt, d_target=1.4, alpha_target=0.0)
+    np.testing.assert_allclose(flt.act(o), [[3.0, 0.0]])
+    a = flt.act(o, readings=(np.array([0.4]), np.array([0.0])))[0]
+    assert _arc_target_distances(a, 0.4, 0.0).min() >= 0.3 - 1e-3
+    np.testing.assert_allclose(flt.act(o, readings=(np.array([np.nan]), np.array([0.0]))), [[3.0, 0.0]])
+    # D0's edge likewise: the reading 5.95 m away behind the robot, the estimate 5 m
+    o = _obs(flt, d_target=5.0, alpha_target=np.pi)
+    a = flt.act(o, readings=(np.array([5.95]), np.array([np.pi])))[0]
+    assert _arc_target_distances(a, 5.95, np.pi).max() <= 5.95 + 1e-3
+    with pytest.raises(ValueError, match="readings have shapes"):
+        flt.act(o, readings=(np.zeros(2), np.zeros(2)))
+    with pytest.raises(ValueError, match="expected 2"):
+        flt.act(o, readings=(np.zeros(1),))
+
+
+def test_behind_a_lagging_estimate_a_robot_driving_past_the_target_stays_out_of_z0():
+    # the case the log traced: an estimate lagging a wandering target by 0.07-0.1 m as a robot drove
+    # past it, the robot came within 0.211 m of the target (Z0: 0.25 m) while the estimate said
+    # 0.31 m. Here an estimate held 0.15 m off, a robot driving straight to pass 0.2 m from the
+    # target: checked on the estimate alone it enters Z0 (physics resolution), on the reading too it
+    # does not
+    from enclosing_env.policies.estimator import Estimator
+
+    class Lagging(Estimator):
+        def _update(self, fresh, d, alpha):
+            super()._update(fresh, d, alpha)
+            self.x[0, 1] = -0.35  # robot 0's odometry frame: the target is at (2, -0.2); estimated 0.15 m off
+
+    class Straight:
+        def act(self, obs):
+            return np.broadcast_to(np.array([2.0, 0.0]), obs.shape[:-1] + (2,)).copy()
+
+    cfg = CFG.replace(n_agents=2, init="given", initial_state=np.array([[-2.0, 0.2, 0.0], [3.0, 0.0, -np.pi / 2]]),
+                      max_time=2.0)
+    entries = {}
+    for checked in (False, True):
+        flt = SafetyFilter(Straight(), cfg, remember=0.0)
+        flt.takes_readings = checked
+        entries[checked] = evaluate(Lagging(flt, flt.config), flt.config, 1, seed=0).rows()[0]["z0_entries"]
+    assert entries == {False: 1, True: 0}, entries

@@ -529,8 +529,13 @@ class Estimator:
         if obs.ndim < 1 or obs.shape[-1] != self._dim:
             raise ValueError(f"observations have shape {obs.shape}, expected (..., {self._dim}) "
                              "(the inner controller's layout)")
-        shown, ctx = self.observe(obs.reshape(-1, self._dim))
-        a = self.inner.act(shown.astype(obs.dtype if obs.dtype.kind == "f" else np.float32))
+        flat = obs.reshape(-1, self._dim)
+        shown, ctx = self.observe(flat)
+        shown = shown.astype(obs.dtype if obs.dtype.kind == "f" else np.float32)
+        if getattr(self.inner, "takes_readings", False):  # a safety filter checks the edges on them too
+            a = self.inner.act(shown, readings=self.readings(flat, ctx))
+        else:
+            a = self.inner.act(shown)
         return self.command(np.asarray(a, dtype=np.float64).reshape(-1, 2), ctx).reshape(obs.shape[:-1] + (2,))
 
     def observe(self, obs: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
@@ -601,6 +606,21 @@ class Estimator:
             out[:, lay["alpha_target_rate"]] = np.where(
                 ok, (rel[:, 0] * wy - rel[:, 1] * wx) / dsafe ** 2 - self.applied[:, 1], 0.0)
         return out, (th, th_v, vt, moving, d_hat, boost)
+
+    def readings(self, obs: np.ndarray, ctx: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """This instant's own target reading (range, bearing), each (M,), in the frame the inner
+        controller is shown (the bearing turned to the virtual heading where the world is shown in
+        the target's frame); the range is NaN where there is no fresh reading. A ``SafetyFilter``
+        inside checks Z0 and D0's edge on these as well as on the estimate: an estimate that lags a
+        wandering target by centimetres is what let a robot driving past the target enter Z0."""
+        lay = self._layout
+        o = np.asarray(obs, dtype=np.float64)
+        th, th_v, moving = ctx[0], ctx[1], ctx[3]
+        fresh = o[:, lay["target_sensed"]] > 0.5
+        if "age" in lay.fields:
+            fresh &= o[:, lay["age"]] == 0
+        alpha = wrap_angle(o[:, lay["alpha_target"]] + np.where(moving, wrap_angle(th - th_v), 0.0))
+        return np.where(fresh, o[:, lay["d_target"]], np.nan), alpha
 
     def _boost(self, on: np.ndarray, o: np.ndarray, d_hat: np.ndarray, speed_t: np.ndarray) -> np.ndarray:
         """The speed-up's two weights (M, 2), each in [0, 1] and ramped, not switched: how clearly

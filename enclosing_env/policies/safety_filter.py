@@ -76,6 +76,13 @@ The filter is then stateful: call ``reset()`` when an episode starts (``evaluati
 does; an ``Estimator`` around it passes its own ``reset`` on). Inside an ``Estimator`` the filter
 sees the world from the target's frame; with the target at rest that is the world.
 
+**The robot's own reading, too** (``act(obs, readings=(d, α))``; an ``Estimator`` passes them, as
+``takes_readings`` asks). Inside an estimator the target the filter sees is the estimate, which
+can lag a wandering target by several centimetres at short range: a robot driving past a target
+on a random walk came within 0.211 m of it (Z0: 0.25 m) while the estimate said 0.31 m (README's
+log). So the Z0 and D0 bounds (not the retreat) hold for the fresh reading as well as for the
+estimate; a range of NaN (no fresh reading) is skipped.
+
 This is a heuristic on measured (possibly noisy) distances, for at most three robots read at once, with the
 other robots' motion unknown (``d_min`` must cover what another robot can close in one period):
 not a certificate. Its effect is measured at physics resolution by ``evaluation.evaluate``
@@ -153,6 +160,9 @@ class SafetyFilter:
     ``"nearest"`` group); ``act(obs)`` takes observations of that layout."""
 
     required_extras: tuple[str, ...] = ("nearest",)
+    #: ``act`` takes the robot's own target readings besides the observation (an ``Estimator``
+    #: passes them: module docstring)
+    takes_readings: bool = True
 
     def __init__(self, inner: Any, inner_config: EnclosingConfig, *, d_min: float = FILTER_DEFAULTS["d_min"],
                  z0_margin: float = FILTER_DEFAULTS["z0_margin"], d0_margin: float = FILTER_DEFAULTS["d0_margin"],
@@ -310,12 +320,23 @@ class SafetyFilter:
         use = np.where(good.any(axis=1)[:, None], good, fallback)
         return np.where((edge & use.any(axis=1))[:, None], use, ok)
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: np.ndarray, readings: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """The filtered actions for ``obs`` (..., dim). ``readings``: the robot's own target reading
+        (range, bearing), each of ``obs``'s leading shape, in the frame of ``obs``, range NaN where
+        there is none; the edge bounds then hold for it as well as for ``obs``'s target."""
         obs = np.asarray(obs)
         if obs.shape[-1] != self._dim:
             raise ValueError(f"observations have {obs.shape[-1]} fields, expected {self._dim} (the filter's "
                              "layout: the inner policy's plus the nearest robot)")
         lead = obs.shape[:-1]
+        if readings is not None:
+            if len(readings) != 2:
+                raise ValueError(f"readings has {len(readings)} arrays, expected 2 (range, bearing)")
+            rd, ra = (np.asarray(r, dtype=np.float64) for r in readings)
+            if rd.shape != lead or ra.shape != lead:
+                raise ValueError(f"readings have shapes {rd.shape} and {ra.shape}, expected {lead} each "
+                                 "(the observations' leading shape)")
+            readings = (rd.reshape(-1), ra.reshape(-1))
         a = np.array(self.inner.act(obs[..., self._inner_idx]), dtype=np.float64).reshape(-1, 2)
         o = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
         f = {k: o[:, i] for k, i in self._f.items()}
@@ -354,6 +375,14 @@ class SafetyFilter:
         ok &= ~sensed[:, None] | (dist_t.min(axis=-1) >= np.minimum(r0 + self.z0_margin, dt_)[:, None] - 1e-9)
         inside = sensed & (dt_ <= 2.0 * R)
         ok &= ~inside[:, None] | (dist_t.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, dt_)[:, None] + 1e-9)
+        if readings is not None:  # the same edge bounds on the robot's own reading of the target
+            has = np.isfinite(readings[0])
+            rd = np.where(has, readings[0], 1.0)
+            rx, ry = (rd * np.cos(readings[1]))[:, None, None], (rd * np.sin(readings[1]))[:, None, None]
+            dist_r = np.hypot(x - rx, y - ry)
+            ok &= ~has[:, None] | (dist_r.min(axis=-1) >= np.minimum(r0 + self.z0_margin, rd)[:, None] - 1e-9)
+            in_r = has & (rd <= 2.0 * R)
+            ok &= ~in_r[:, None] | (dist_r.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, rd)[:, None] + 1e-9)
         ok[:, len(s) - 1] = True  # standing still (inner turn rate) changes no distance
         cost = np.abs(vc - v0[:, None]) / self._v_bound + self.w_cost * np.abs(wc - w0[:, None]) / self._w_bound
         if self.retreat > 0.0:
