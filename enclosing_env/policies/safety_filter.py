@@ -303,7 +303,20 @@ class SafetyFilter:
         y = np.where(small, 0.5 * v[..., None] * w[..., None] * t * t, v[..., None] * (1.0 - np.cos(wt)) / safe_w)
         return x, y
 
-    def _retreat(self, ok: np.ndarray, cost: np.ndarray, end: np.ndarray, outer: np.ndarray, inner: np.ndarray,
+    def _edges(self, x: np.ndarray, y: np.ndarray, d: np.ndarray, bearing: np.ndarray,
+               on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which candidate arcs (x, y: (N, C, K)) keep the Z0 and D0 bounds (module docstring) for a
+        target now at range ``d`` and ``bearing`` of the robot's frame, where ``on`` (elsewhere all):
+        (N, C); and the arcs' distances to that target (N, C, K)."""
+        R, r0 = self.inner_config.R, self.inner_config.r0
+        tx, ty = (d * np.cos(bearing))[:, None, None], (d * np.sin(bearing))[:, None, None]
+        dist = np.hypot(x - tx, y - ty)
+        ok = ~on[:, None] | (dist.min(axis=-1) >= np.minimum(r0 + self.z0_margin, d)[:, None] - 1e-9)
+        inside = on & (d <= 2.0 * R)
+        ok &= ~inside[:, None] | (dist.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, d)[:, None] + 1e-9)
+        return ok, dist
+
+    def _retreat(self, ok: np.ndarray, end: np.ndarray, outer: np.ndarray, inner: np.ndarray,
                  d: np.ndarray, n_inner: int) -> np.ndarray:
         """The candidates allowed near an edge (module docstring): a robot in D0 within ``d0_margin``
         of its edge (``outer``) or within ``z0_margin`` of Z0 (``inner``) keeps only the safe
@@ -347,7 +360,13 @@ class SafetyFilter:
         wc = np.concatenate([np.repeat(w0[:, None], len(s), 1),
                              np.repeat((side * self.turn * self._w_bound)[:, None], len(s), 1)], axis=1)
         n_inner = vc.shape[1]
-        if self.retreat > 0.0:  # the retreat candidates (offered near an edge only, below)
+        sensed = f["target_sensed"] > 0.5
+        dt_, at = f["d_target"], f["alpha_target"]
+        R, r0 = self.inner_config.R, self.inner_config.r0
+        outer = sensed & (dt_ <= 2.0 * R) & (dt_ > 2.0 * R - self.d0_margin)  # near D0's edge, inside
+        inner = sensed & (dt_ < r0 + self.z0_margin)                          # near Z0
+        retreat = self.retreat > 0.0 and bool((outer | inner).any())
+        if retreat:  # the retreat candidates, offered near an edge only (_retreat)
             ev = np.repeat(np.array(RETREAT_SPEEDS) * self._v_bound, 3)
             ew = np.tile(np.array([0.0, 1.0, -1.0]) * self.turn * self._w_bound, len(RETREAT_SPEEDS))
             vc = np.concatenate([vc, np.broadcast_to(ev, (len(v0), len(ev)))], axis=1)
@@ -367,27 +386,15 @@ class SafetyFilter:
             for j in range(MEMORY_SLOTS):
                 px, py = pts[:, j, 0], pts[:, j, 1]
                 ok &= ~use[:, j, None] | self._keeps(x, y, px, py, np.hypot(px, py), self.d_min)
-        sensed = f["target_sensed"] > 0.5
-        dt_, at = f["d_target"], f["alpha_target"]
-        tx, ty = (dt_ * np.cos(at))[:, None, None], (dt_ * np.sin(at))[:, None, None]
-        dist_t = np.hypot(x - tx, y - ty)
-        R, r0 = self.inner_config.R, self.inner_config.r0
-        ok &= ~sensed[:, None] | (dist_t.min(axis=-1) >= np.minimum(r0 + self.z0_margin, dt_)[:, None] - 1e-9)
-        inside = sensed & (dt_ <= 2.0 * R)
-        ok &= ~inside[:, None] | (dist_t.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, dt_)[:, None] + 1e-9)
+        edges, dist_t = self._edges(x, y, dt_, at, sensed)
+        ok &= edges
         if readings is not None:  # the same edge bounds on the robot's own reading of the target
             has = np.isfinite(readings[0])
-            rd = np.where(has, readings[0], 1.0)
-            rx, ry = (rd * np.cos(readings[1]))[:, None, None], (rd * np.sin(readings[1]))[:, None, None]
-            dist_r = np.hypot(x - rx, y - ry)
-            ok &= ~has[:, None] | (dist_r.min(axis=-1) >= np.minimum(r0 + self.z0_margin, rd)[:, None] - 1e-9)
-            in_r = has & (rd <= 2.0 * R)
-            ok &= ~in_r[:, None] | (dist_r.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, rd)[:, None] + 1e-9)
+            ok &= self._edges(x, y, np.where(has, readings[0], 1.0), readings[1], has)[0]
         ok[:, len(s) - 1] = True  # standing still (inner turn rate) changes no distance
         cost = np.abs(vc - v0[:, None]) / self._v_bound + self.w_cost * np.abs(wc - w0[:, None]) / self._w_bound
-        if self.retreat > 0.0:
-            ok = self._retreat(ok, cost, dist_t[..., -1], inside & (dt_ > 2.0 * R - self.d0_margin),
-                               sensed & (dt_ < r0 + self.z0_margin), dt_, n_inner)
+        if retreat:
+            ok = self._retreat(ok, dist_t[..., -1], outer, inner, dt_, n_inner)
         pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
         rows = np.arange(len(pick))
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
