@@ -97,6 +97,10 @@ INT_COLUMNS = frozenset({"episode", "final_in_range", "near_collisions", "near_p
 BOOL_COLUMNS = frozenset({"converged", "converged_fine", "success", "success_fine"})
 
 
+#: Two robots closer than this (m) have collided: the safety figures' threshold (``pair_below_5cm_rate``,
+#: ``safe_success_rate``).
+COLLISION_DISTANCE = 0.05
+
 #: e_ψ is recorded for spacing-error bands at this interval (s), or every step when dt is larger.
 SPACING_RECORD_INTERVAL = 0.05
 
@@ -453,24 +457,35 @@ def _nan_stat(fn: Any, x: np.ndarray) -> float:
     return float(fn(x)) if x.size else math.nan
 
 
+def safe_episodes(c: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(episodes,) bool: no pair came closer than ``COLLISION_DISTANCE``, no robot left D0 and none
+    entered Z0 (all at physics resolution): the benchmark's safety goal, per episode. A pair the
+    start already put closer than 5 cm counts too: it is the same for every controller."""
+    return ((np.asarray(c["min_distance"], dtype=np.float64) >= COLLISION_DISTANCE)
+            & (np.asarray(c["d0_exits"]) == 0) & (np.asarray(c["z0_entries"]) == 0))
+
+
 def summarize(rows: RowsLike) -> dict[str, float]:
     """Episode-level summary: success rates (the formation held through the final window, at tol
     and tol_fine) and converged rates (held at the end); median, 95th percentile (linear
     interpolation) and max convergence time over the *successful* episodes (NaN if none); the
     means of the other columns, the steady errors, re-formation after failures, and the safety
     figures (worst minimum distance, the share of episodes with a pair closer than 5 cm / 10 cm,
-    with a D0 exit, a Z0 entry)."""
+    with a D0 exit, a Z0 entry), and the *safe* success rates: the share of episodes that
+    succeeded and were safe throughout (``safe_episodes``)."""
     c = as_columns(rows)
     missing = [name for name in METRIC_COLUMNS if name not in c]
     if missing:
         raise ValueError(f"rows are invalid: missing column(s) {missing} (columns are evaluation.METRIC_COLUMNS)")
     out: dict[str, float] = {"episodes": float(len(c["episode"]))}
+    safe = safe_episodes(c)
     for suffix in ("", "_fine"):
         conv = np.asarray(c["converged" + suffix], dtype=bool)
         # success holds the formation for the whole final window (older files: at the end only)
         ok = np.asarray(c["success" + suffix], dtype=bool) if "success" + suffix in c else conv
         ct = np.asarray(c["convergence_time" + suffix], dtype=np.float64)[ok]
         out["success_rate" + suffix] = float(ok.mean())
+        out["safe_success_rate" + suffix] = float((ok & safe).mean())
         out["converged_rate" + suffix] = float(conv.mean())
         out["convergence_time_median" + suffix] = _nan_stat(np.median, ct)
         out["convergence_time_p95" + suffix] = _nan_stat(lambda x: np.percentile(x, 95), ct)
@@ -494,10 +509,12 @@ def summarize(rows: RowsLike) -> dict[str, float]:
         # of the episodes with a failure, the share that re-formed and held to the end
         out["reformed_rate"] = float(np.mean(~np.isnan(rt[~np.isnan(ft)]))) if (~np.isnan(ft)).any() else math.nan
     md = np.asarray(c["min_distance"], dtype=np.float64)
-    out["pair_below_5cm_rate"] = float(np.mean(md < 0.05))
+    out["pair_below_5cm_rate"] = float(np.mean(md < COLLISION_DISTANCE))
+    out["safe_rate"] = float(safe.mean())
     out["pair_below_10cm_rate"] = float(np.mean(md < 0.1))
     # a pair already closer than 5 cm at the start: no controller can avoid it (uniform starts)
-    out["start_pair_below_5cm_rate"] = float(np.mean(np.asarray(c["start_min_distance"], dtype=np.float64) < 0.05))
+    out["start_pair_below_5cm_rate"] = float(np.mean(np.asarray(c["start_min_distance"], dtype=np.float64)
+                                                      < COLLISION_DISTANCE))
     tin = np.asarray(c["time_all_in_range"], dtype=np.float64)
     out["all_in_range_rate"] = float(np.mean(~np.isnan(tin)))
     out["time_all_in_range_mean"] = _nan_stat(np.mean, tin[~np.isnan(tin)])

@@ -131,7 +131,7 @@ class Registered:
 #: Columns of the leaderboard CSV: the cell, then ``summarize`` keys, then the wall time.
 ROW_KEYS: tuple[str, ...] = (
     "policy", "n", "condition", "family", "kind", "level", "episodes",
-    "success_rate", "success_rate_fine", "convergence_time_median", "convergence_time_p95",
+    "success_rate", "success_rate_fine", "safe_success_rate", "convergence_time_median", "convergence_time_p95",
     "steady_y_error_mean", "steady_theta_error_mean", "final_spacing_error_mean",
     "min_distance_min", "pair_below_10cm_rate", "near_collision_rate", "d0_exit_rate", "z0_entry_rate",
     "control_effort_mean", "reformed_rate", "wall_time_s",
@@ -247,7 +247,8 @@ def _f(v: Any, spec: str) -> str:
 
 def markdown(rows: Sequence[Mapping[str, Any]], episodes: int, max_time: float, dt: float) -> str:
     """The leaderboard: one table per team size, one row per (condition, controller)."""
-    head = ("| condition | controller | success 0.05 | success 0.01 | t_conv median (s) | t_conv p95 (s) "
+    head = ("| condition | controller | success 0.05 | success 0.01 | safe success 0.05 | t_conv median (s) "
+            "| t_conv p95 (s) "
             "| steady \\|y_e\\| (m) | steady \\|θ_e\\| (rad) | spacing e_ψ (rad) | min distance (m) "
             "| pair < 0.1 m | D0 exit | Z0 entry | effort |")
     out = []
@@ -256,7 +257,8 @@ def markdown(rows: Sequence[Mapping[str, Any]], episodes: int, max_time: float, 
         for r in (r for r in rows if r["n"] == n):
             out.append(
                 f"| {r['condition']} | {r['policy']} | {_f(r['success_rate'], '.0%')} "
-                f"| {_f(r['success_rate_fine'], '.0%')} | {_f(r['convergence_time_median'], '.1f')} "
+                f"| {_f(r['success_rate_fine'], '.0%')} | {_f(r['safe_success_rate'], '.0%')} "
+                f"| {_f(r['convergence_time_median'], '.1f')} "
                 f"| {_f(r['convergence_time_p95'], '.1f')} | {_f(r['steady_y_error_mean'], '.2g')} "
                 f"| {_f(r['steady_theta_error_mean'], '.2g')} | {_f(r['final_spacing_error_mean'], '.2g')} "
                 f"| {_f(r['min_distance_min'], '.3f')} | {_f(r['pair_below_10cm_rate'], '.0%')} "
@@ -266,46 +268,56 @@ def markdown(rows: Sequence[Mapping[str, Any]], episodes: int, max_time: float, 
             "split) and the same world-model draws in every row of a team size. Success: the formation "
             "(all alive robots in D0 \\ Z0, spacing error, max|y_e| and max|θ_e| in the target's frame below "
             "the tolerance) holds at every control instant of the final 5 s, at tolerance 0.05 and 0.01; "
-            "convergence times over the successful episodes (tol 0.05). Steady errors: means over the final "
+            "safe success: successful (tol 0.05) and safe throughout, no pair closer than 0.05 m, no D0 exit, no "
+            "Z0 entry; convergence times over the successful episodes (tol 0.05). Steady errors: means over the final "
             "5 s; spacing e_ψ at the end. Safety at physics resolution: the smallest distance between two "
             "robots over all episodes, the share of episodes in which a pair came closer than 0.1 m, with a "
             "D0 exit, with a Z0 entry. Effort: the mean control effort per episode (evaluation.py).\n")
     return "\n".join(out) + "\n" + note
 
 
-def _rank_key(r: Mapping[str, Any]) -> tuple[float, ...]:
+#: The success columns ``winners`` can rank by: the benchmark's success (tol 0.05), and the
+#: same counted only in the episodes that stayed safe (``evaluation.safe_episodes``).
+RANK_COLUMNS = ("success_rate", "safe_success_rate")
+
+
+def _rank_key(r: Mapping[str, Any], key: str = "success_rate") -> tuple[float, ...]:
     t = r["convergence_time_median"]
-    return (-r["success_rate"], -r["success_rate_fine"], r["pair_below_10cm_rate"],
+    return (-r[key], -r["success_rate"], -r["success_rate_fine"], r["pair_below_10cm_rate"],
             t if not math.isnan(t) else math.inf)
 
 
-def _successes(r: Mapping[str, Any]) -> int:
-    """The successful episodes (tol 0.05) of a row: its rate times its episodes."""
-    return int(round(r["success_rate"] * r["episodes"]))
+def _successes(r: Mapping[str, Any], key: str = "success_rate") -> int:
+    """The successful episodes (``key``) of a row: its rate times its episodes."""
+    return int(round(r[key] * r["episodes"]))
 
 
-def winners(rows: Sequence[Mapping[str, Any]], alpha: float = ALPHA) -> list[dict[str, Any]]:
-    """The best controller of each (n, condition): highest success at 0.05 (the benchmark's
-    tolerance), then at 0.01, then fewest episodes with a pair closer than 0.1 m, then fastest
-    median convergence; "none" where no controller ever succeeds. ``tied``: the other controllers
-    whose success at 0.05 the cell's episodes do not tell from the best's (Fisher's exact test,
-    two-sided p >= ``alpha``; ``stats.fisher_exact``), each with its p-value, "" if none."""
+def winners(rows: Sequence[Mapping[str, Any]], alpha: float = ALPHA, key: str = "success_rate") -> list[dict[str, Any]]:
+    """The best controller of each (n, condition): highest ``key`` (``RANK_COLUMNS``: success at
+    0.05, the benchmark's tolerance, or that success counted only in safe episodes), then success
+    at 0.05, then at 0.01, then fewest episodes with a pair closer than 0.1 m, then fastest median
+    convergence; "none" where no controller ever succeeds by ``key``. ``tied``: the other
+    controllers whose ``key`` the cell's episodes do not tell from the best's (Fisher's exact
+    test, two-sided p >= ``alpha``; ``stats.fisher_exact``), each with its p-value, "" if none."""
+    if key not in RANK_COLUMNS:
+        raise ValueError(f"key={key!r} is invalid: choose one of {list(RANK_COLUMNS)}")
     out = []
     for n in dict.fromkeys(r["n"] for r in rows):
         for c in dict.fromkeys(r["condition"] for r in rows if r["n"] == n):
             group = [r for r in rows if r["n"] == n and r["condition"] == c]
-            best = min(group, key=_rank_key)
-            won = best["success_rate"] > 0 or best["success_rate_fine"] > 0
+            best = min(group, key=lambda r: _rank_key(r, key))
+            won = best[key] > 0 or (key == "success_rate" and best["success_rate_fine"] > 0)
             tied = []
             if won:
-                k, e = _successes(best), int(best["episodes"])
+                k, e = _successes(best, key), int(best["episodes"])
                 for r in group:
                     if r is not best:
-                        pv = fisher_exact(k, e, _successes(r), int(r["episodes"]))
+                        pv = fisher_exact(k, e, _successes(r, key), int(r["episodes"]))
                         if pv >= alpha:
-                            tied.append(f"{r['policy']} ({r['success_rate']:.0%}, p = {pv:.2f})")
+                            tied.append(f"{r['policy']} ({r[key]:.0%}, p = {pv:.2f})")
             out.append({"n": n, "condition": c, "policy": best["policy"] if won else "none",
                         "success_rate": best["success_rate"], "success_rate_fine": best["success_rate_fine"],
+                        "safe_success_rate": best.get("safe_success_rate", math.nan),
                         "pair_below_10cm_rate": best["pair_below_10cm_rate"], "tied": "; ".join(tied)})
     return out
 
@@ -325,14 +337,15 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], key: str = "success_rate
 
 
 def plot(rows: Sequence[Mapping[str, Any]], path: Any) -> Any:
-    """Heat maps, one column per team size: success at tol 0.05 (top), at tol 0.01 (middle) and the
-    share of episodes with a pair closer than 0.1 m (bottom), controllers × conditions."""
+    """Heat maps, one column per team size: success at tol 0.05 (top), at tol 0.01, safe success at
+    tol 0.05 and the share of episodes with a pair closer than 0.1 m (bottom), controllers × conditions."""
     from .render.plots import new_figure, save_figure
 
     ns = list(dict.fromkeys(r["n"] for r in rows))
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     conds = list(dict.fromkeys(r["condition"] for r in rows))
     panels = (("success_rate", "success (tol 0.05)", "RdYlGn"), ("success_rate_fine", "success (tol 0.01)", "RdYlGn"),
+              ("safe_success_rate", "safe success (tol 0.05)", "RdYlGn"),
               ("pair_below_10cm_rate", "pair < 0.1 m", "RdYlGn_r"))
     fig, axs = new_figure(len(panels), len(ns), figsize=(2.2 + 3.4 * len(ns), 1.2 + 3.2 * len(panels)))
     axs = np.asarray(axs).reshape(len(panels), len(ns))

@@ -25,6 +25,7 @@ from enclosing_env.evaluation import (
     METRIC_COLUMNS,
     MetricAccumulator,
     evaluate,
+    safe_episodes,
     summarize,
 )
 from enclosing_env.reporting import format_summary
@@ -215,6 +216,24 @@ def test_start_pairs_are_told_apart_from_pairs_a_controller_made() -> None:
     np.testing.assert_allclose(r["min_distance"], [0.03, 0.04])
     s = summarize({**{name: np.zeros(2) for name in METRIC_COLUMNS}, **r})
     assert s["pair_below_5cm_rate"] == 1.0 and s["start_pair_below_5cm_rate"] == 0.5
+
+
+def test_safe_success_needs_every_safety_figure() -> None:
+    # five successful episodes: safe; a pair at 0.049 m; a D0 exit; a Z0 entry; a pair at exactly
+    # 0.05 m (not closer: safe); and a safe episode that did not succeed
+    cols = {name: np.zeros(6) for name in METRIC_COLUMNS}
+    cols.update(episode=np.arange(6), success=np.array([1, 1, 1, 1, 1, 0], bool),
+                success_fine=np.array([1, 0, 0, 0, 0, 0], bool),
+                min_distance=np.array([0.3, 0.049, 0.3, 0.3, 0.05, 0.3]),
+                d0_exits=np.array([0, 0, 2, 0, 0, 0]), z0_entries=np.array([0, 0, 0, 1, 0, 0]),
+                failure_time=np.full(6, np.nan), reformation_time=np.full(6, np.nan))
+    np.testing.assert_array_equal(safe_episodes(cols), [True, False, False, False, True, True])
+    s = summarize(cols)
+    assert s["success_rate"] == pytest.approx(5 / 6)
+    assert s["safe_success_rate"] == pytest.approx(2 / 6)
+    assert s["safe_success_rate_fine"] == pytest.approx(1 / 6)
+    assert s["safe_rate"] == pytest.approx(3 / 6)
+    assert s["pair_below_5cm_rate"] == pytest.approx(1 / 6)
 
 
 def test_close_pairs_order_and_strictness() -> None:

@@ -72,16 +72,18 @@ def test_rows_share_their_starts() -> None:
     md = markdown(rows, 3, 6.0, 0.05)
     assert "| ideal | hybrid |" in md and "### n = 3" in md
     head, sep = md.split("### n = 3\n", 1)[1].strip().splitlines()[:2]
-    assert sep.count("---") == head.replace("\\|", "").count("|") - 1 == 14  # one separator per column
+    assert sep.count("---") == head.replace("\\|", "").count("|") - 1 == 15  # one separator per column
     assert "| zero |" in summary_markdown(rows)
     best = winners(rows)
     assert [w["condition"] for w in best] == [c.name for c in conds]
     assert {w["policy"] for w in best} == {"none"}  # 6 s episodes: nobody holds a formation for 5 s
 
 
-def _cell(policy: str, successes: int, episodes: int = 40, fine: float = 0.0, pairs: float = 0.0) -> dict:
+def _cell(policy: str, successes: int, episodes: int = 40, fine: float = 0.0, pairs: float = 0.0,
+          safe: int | None = None) -> dict:
     return {"n": 5, "condition": "actuators", "policy": policy, "episodes": episodes,
             "success_rate": successes / episodes, "success_rate_fine": fine, "pair_below_10cm_rate": pairs,
+            "safe_success_rate": (successes if safe is None else safe) / episodes,
             "convergence_time_median": 10.0}
 
 
@@ -100,6 +102,23 @@ def test_winners_name_the_controllers_the_episodes_cannot_tell_apart() -> None:
     assert w["policy"] == "b" and w["tied"] == ""
 
 
+def test_winners_by_safe_success() -> None:
+    # b succeeds in every episode but leaves D0 in 12 of them; a succeeds in 39, all safe
+    rows = [_cell("a", 39), _cell("b", 40, safe=28), _cell("c", 36, safe=36)]
+    (w,) = winners(rows)
+    assert w["policy"] == "b" and w["tied"] == "a (98%, p = 1.00); c (90%, p = 0.12)"
+    (w,) = winners(rows, key="safe_success_rate")
+    assert w["policy"] == "a" and w["safe_success_rate"] == 39 / 40
+    assert w["tied"] == "c (90%, p = 0.36)"  # b's 28/40 against 39/40: p < 0.05
+    # equal safe success: the success at 0.05 decides
+    (w,) = winners([_cell("a", 30, safe=20), _cell("b", 36, safe=20)], key="safe_success_rate")
+    assert w["policy"] == "b"
+    (w,) = winners([_cell("a", 40, safe=0), _cell("b", 3, safe=0)], key="safe_success_rate")
+    assert w["policy"] == "none" and w["tied"] == ""
+    with pytest.raises(ValueError, match="key='pairs' is invalid"):
+        winners(rows, key="pairs")
+
+
 def test_quick_mode_end_to_end(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     t0 = time.perf_counter()
@@ -115,6 +134,7 @@ def test_quick_mode_end_to_end(tmp_path, monkeypatch) -> None:
     text = (tmp_path / "lb" / "leaderboard.md").read_text()
     assert "| moving circle | moving_target |" in text and "Best controller per cell" in text
     assert "not told apart at tol 0.05 (Fisher p >= 0.05)" in text
+    assert "counting only the safe successes" in text and "not told apart in safe success" in text
 
 
 def test_command_refuses_a_bad_policy_before_running(capsys, tmp_path) -> None:

@@ -32,6 +32,9 @@ WINNER_COLUMNS = (("n", "n", "{}"), ("condition", "condition", "{}"), ("controll
                   ("success 0.01", "success_rate_fine", "{:.0%}"), ("success 0.05", "success_rate", "{:.0%}"),
                   ("pair < 0.1 m", "pair_below_10cm_rate", "{:.0%}"),
                   ("not told apart at tol 0.05 (Fisher p >= 0.05)", "tied", "{}"))
+#: The same, ranked by safe success (``leaderboard.winners(key="safe_success_rate")``).
+SAFE_WINNER_COLUMNS = (WINNER_COLUMNS[:3] + (("safe success 0.05", "safe_success_rate", "{:.0%}"),)
+                       + WINNER_COLUMNS[3:-1] + (("not told apart in safe success (Fisher p >= 0.05)", "tied", "{}"),))
 
 
 @dataclass(frozen=True)
@@ -189,9 +192,13 @@ def run(args: argparse.Namespace) -> int:
     write_rows_csv(rows, out / "leaderboard.csv", ROW_KEYS)
     md = ("## Success at tol 0.01, held for the final 5 s\n" + summary_markdown(rows)
           + "\n## Success at tol 0.05\n" + summary_markdown(rows, "success_rate")
+          + "\n## Safe success at tol 0.05: succeeded with no pair closer than 0.05 m, no D0 exit, no Z0 entry\n"
+          + summary_markdown(rows, "safe_success_rate")
           + "\n## Share of episodes with a pair closer than 0.1 m\n" + summary_markdown(rows, "pair_below_10cm_rate")
           + "\n## Best controller per cell\n\n"
           + markdown_table(winners(rows), WINNER_COLUMNS)
+          + "\n## Best controller per cell, counting only the safe successes\n\n"
+          + markdown_table(winners(rows, key="safe_success_rate"), SAFE_WINNER_COLUMNS)
           + "\n## All figures\n" + markdown(rows, episodes, base.max_time, base.dt)
           + f"\n{len(rows)} cells in {wall:.0f} s (seed {args.seed}).\n")
     (out / "leaderboard.md").write_text(md)
