@@ -162,6 +162,8 @@ def test_parameters_are_checked():
         SafetyFilter(inner, CFG, d_hard=float("nan"))
     with pytest.raises(ValueError, match="retreat=-0.5"):
         SafetyFilter(inner, CFG, retreat=-0.5)
+    with pytest.raises(ValueError, match="reciprocal=-0.1"):
+        SafetyFilter(inner, CFG, reciprocal=-0.1)
 
 
 def test_the_angular_neighbours_are_obstacles_too():
@@ -417,3 +419,85 @@ def test_behind_a_lagging_estimate_a_robot_driving_past_the_target_stays_out_of_
         flt.takes_readings = checked
         entries[checked] = evaluate(Lagging(flt, flt.config), flt.config, 1, seed=0).rows()[0]["z0_entries"]
     assert entries == {False: 1, True: 0}, entries
+
+
+def _pair_period(flt, p, h, actions_of, k=400):
+    """Two robots at positions p (2, 2) and headings h (2,), each reading the other as its nearest
+    robot, filtered by ``flt`` for one period: their distance at k instants of it."""
+    rel = p[::-1] - p
+    d = np.hypot(*rel.T)
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - h
+    o = np.concatenate([_obs(flt, d_target=30.0, nearest_flag=1.0, nearest_distance=d[i],
+                             nearest_bearing=bearing[i]) for i in range(2)])
+    flt.inner.a = actions_of
+    a = flt.act(o)
+    t = np.linspace(0.0, flt.inner_config.dt, k)[:, None]
+    v, w = a[:, 0], a[:, 1]
+    small = np.abs(w) < 1e-12
+    sw = np.where(small, 1.0, w)
+    fx = np.where(small, v * t, v * np.sin(w * t) / sw)
+    fy = np.where(small, 0.0, v * (1.0 - np.cos(w * t)) / sw)
+    x = p[:, 0] + np.cos(h) * fx - np.sin(h) * fy
+    y = p[:, 1] + np.sin(h) * fx + np.cos(h) * fy
+    return np.hypot(x[:, 0] - x[:, 1], y[:, 0] - y[:, 1]), a
+
+
+def _advance(p, h, a, dt):
+    """Positions and headings after one period of the exact unicycle arcs ``a`` (2, 2)."""
+    v, w = a[:, 0], a[:, 1]
+    small = np.abs(w) < 1e-12
+    sw = np.where(small, 1.0, w)
+    fx = np.where(small, v * dt, v * np.sin(w * dt) / sw)
+    fy = np.where(small, 0.0, v * (1.0 - np.cos(w * dt)) / sw)
+    step = np.stack([np.cos(h) * fx - np.sin(h) * fy, np.sin(h) * fx + np.cos(h) * fy], axis=1)
+    return p + step, h + w * dt
+
+
+class PerRobot(Constant):
+    def act(self, obs):
+        return np.array(self.a, dtype=float).reshape(obs.shape[:-1] + (2,))
+
+
+def test_two_robots_that_each_turn_away_do_not_close_in_together():
+    # the traced n = 12 start: 0.080 m apart, each with the other slightly ahead on its side and
+    # their headings converging by 0.24 rad; each alone turns away from the other's current point,
+    # and together they closed to 0.047 m in one period
+    p = np.array([[0.0, 0.0], [0.0802 * np.cos(-1.433), 0.0802 * np.sin(-1.433)]])
+    h = np.array([0.0, 0.239])
+    acts = np.array([[2.166, 0.705], [1.937, -0.315]])
+    off = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0, reciprocal=0.0)
+    dist, a = _pair_period(off, p, h, acts)
+    np.testing.assert_allclose(a, acts)  # each arc alone keeps the other's point: both kept
+    assert dist.min() < 0.06
+    on = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0)
+    dist, a = _pair_period(on, p, h, acts)
+    assert dist.min() >= 0.0802 - 1e-4
+    # both are held, and turn on the spot away from the other (robot 0 has it on its right)
+    np.testing.assert_allclose(a, [[0.0, 0.6 * 5.0], [0.0, -0.6 * 5.0]])
+
+
+def test_two_robots_holding_each_other_get_going_again():
+    # the n = 30 deadlock: 0.09 m apart, each with the other slightly ahead on its side, both
+    # wanting to drive straight on; standing still at the inner turn rate (0) would be for good
+    p = np.array([[0.0, 0.0], [0.0896 * np.cos(-1.394), 0.0896 * np.sin(-1.394)]])
+    h = np.array([0.0, -1.394 + np.pi - 1.471])
+    flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0)
+    d0, moved = np.hypot(*(p[1] - p[0])), 0
+    for _ in range(6):
+        dist, a = _pair_period(flt, p, h, np.array([[2.8, 0.0], [1.5, 0.0]]))
+        assert dist.min() >= d0 - 1e-4
+        moved += a[:, 0] > 0
+        p, h = _advance(p, h, a, CFG.dt)
+    assert np.all(moved >= 3)  # both drive on within a few periods
+    assert np.hypot(*(p[1] - p[0])) > 0.3
+
+
+@settings(max_examples=400, deadline=None)  # without the rule, about 1 % of such cases close in
+@given(d=st.floats(0.02, 0.099), b1=st.floats(-np.pi, np.pi), dh=st.floats(-np.pi, np.pi),
+       v=st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=2),
+       w=st.lists(st.floats(-5.0, 5.0), min_size=2, max_size=2))
+def test_two_near_robots_under_the_filter_never_come_nearer(d, b1, dh, v, w):
+    p = np.array([[0.0, 0.0], [d * np.cos(b1), d * np.sin(b1)]])
+    flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0)
+    dist, _ = _pair_period(flt, p, np.array([0.0, dh]), np.stack([v, w], axis=1))
+    assert dist.min() >= d - 1e-4  # checked at 10 samples of the arcs: the worst of 3,000 draws lost 1.3e-5 m

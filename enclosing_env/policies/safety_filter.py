@@ -30,6 +30,21 @@ log). The angular neighbours are guarded because the nearest reading names one r
 n = 30 nearly every pair closer than 5 cm was a robot driving into one it did not read, a third
 robot being nearer (the robot it hit was its neighbour).
 
+**Reciprocal near robots** (``reciprocal`` > 0, m, the default 0.1 = ``d_hard``; 0: off). The
+robot bounds take the other robot as fixed, but it moves too, under the same filter. Two robots
+0.08 m apart, each with the other slightly ahead on its side and their headings converging by
+0.24 rad, each drove on turning away from the other's *current* point, and together they closed
+to 0.047 m in one period (a start at n = 12, README's log). So within ``reciprocal`` of a robot
+it guards, a candidate must never move towards it along the line between them: the projection
+of its displacement on that line stays ≤ 0 at every sample. When both robots keep that, their
+distance cannot shrink (their relative displacement has a non-negative component along the
+line); a still robot needs nothing of the kind, so the rule only adds caution. Two robots that
+each have the other slightly ahead would both stand still for good, and the team queue behind
+them (a start at n = 30 did, with inner turn rates near 0), so a robot the rule holds still
+turns on the spot away from the nearest robot (``turn`` × the turn-rate scale) instead of at
+the inner turn rate: within a period or two the other falls behind its beam, and driving on
+moves it away.
+
 The filter applies the safe candidate closest to the inner action (cost |Δv|/v̄ + ``w_cost`` ·
 |Δω|/ω̄); standing still is always safe (no distance changes), so one always exists. The inner
 action is kept whenever it is safe.
@@ -102,10 +117,11 @@ from ._common import check_param, reset_inner
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
 #: memory radius (m), still tolerance (m), the angular neighbours' band (m; 0: not guarded), the
-#: barrier's rate and its floor (m), the retreat speed at an edge (m/s; 0: off)).
+#: barrier's rate and its floor (m), the retreat speed at an edge (m/s; 0: off), the distance (m)
+#: within which a moving robot is met reciprocally (0: off)).
 FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3,
                                          remember=1.0, still_tol=0.02, neighbours=0.35, gamma=0.1, d_hard=0.1,
-                                         retreat=0.5)
+                                         retreat=0.5, reciprocal=0.1)
 #: How many still robots each robot remembers.
 MEMORY_SLOTS = 3
 #: A nearest reading within this distance (m) of a remembered robot is that robot.
@@ -170,7 +186,8 @@ class SafetyFilter:
                  w_cost: float = FILTER_DEFAULTS["w_cost"], remember: float = FILTER_DEFAULTS["remember"],
                  still_tol: float = FILTER_DEFAULTS["still_tol"],
                  neighbours: float = FILTER_DEFAULTS["neighbours"], gamma: float = FILTER_DEFAULTS["gamma"],
-                 d_hard: float = FILTER_DEFAULTS["d_hard"], retreat: float = FILTER_DEFAULTS["retreat"]) -> None:
+                 d_hard: float = FILTER_DEFAULTS["d_hard"], retreat: float = FILTER_DEFAULTS["retreat"],
+                 reciprocal: float = FILTER_DEFAULTS["reciprocal"]) -> None:
         if not callable(getattr(inner, "act", None)):
             raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
         if not isinstance(inner_config, EnclosingConfig):
@@ -188,6 +205,7 @@ class SafetyFilter:
         self.gamma = check_param("gamma", gamma, low=0.0, high=1.0)
         self.d_hard = check_param("d_hard", d_hard, low=0.0)
         self.retreat = check_param("retreat", retreat, low=0.0)
+        self.reciprocal = check_param("reciprocal", reciprocal, low=0.0)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= 1000:
             raise ValueError(f"samples={samples!r} is invalid: must be an integer in [1, 1000]")
         self.samples = int(samples)
@@ -213,7 +231,8 @@ class SafetyFilter:
     def params(self) -> dict[str, float]:
         return dict(d_min=self.d_min, z0_margin=self.z0_margin, d0_margin=self.d0_margin, turn=self.turn,
                     samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol,
-                    neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard, retreat=self.retreat)
+                    neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard, retreat=self.retreat,
+                    reciprocal=self.reciprocal)
 
     # ----------------------------------------------------------------- memory
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -288,9 +307,15 @@ class SafetyFilter:
     def _keeps(self, x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, d: np.ndarray,
                band: float) -> np.ndarray:
         """Which candidate arcs (x, y: (N, C, K)) keep a robot now at (px, py) of the robot's frame,
-        d away, at least ``_clear(band, d)`` away: (N, C)."""
+        d away, at least ``_clear(band, d)`` away, and, where d < ``reciprocal``, never move
+        towards it along the line between them: (N, C)."""
         dist = np.hypot(x - px[:, None, None], y - py[:, None, None]).min(axis=-1)
-        return dist >= self._clear(band, d)[:, None] - 1e-9
+        ok = dist >= self._clear(band, d)[:, None] - 1e-9
+        near = d < self.reciprocal
+        if near.any():  # reciprocal: never move towards a robot this near (module docstring)
+            toward = (x * px[:, None, None] + y * py[:, None, None]).max(axis=-1)
+            ok &= ~near[:, None] | (toward <= 1e-9 * np.maximum(d, 1e-9)[:, None])
+        return ok
 
     def _arcs(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (x ahead, y left) along the arcs of (v, ω) (shape (N, C)) at the sample
@@ -397,6 +422,10 @@ class SafetyFilter:
             ok = self._retreat(ok, dist_t[..., -1], outer, inner, dt_, n_inner)
         pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
         rows = np.arange(len(pick))
+        if self.reciprocal > 0.0:  # held by a near robot: turn on the spot, away from it (docstring)
+            spin = 2 * len(s) - 1
+            held = nn & (dn < self.reciprocal) & (vc[rows, pick] == 0.0) & ok[:, spin]
+            pick = np.where(held, spin, pick)
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
         if self.remember > 0.0:
             self.applied = np.clip(out, -self._bound, self._bound)
