@@ -24,7 +24,10 @@ cells one after another here, or — with ``address`` — as one Ray task per ce
 that address (``"local"`` starts one on this machine); the evaluation is deterministic by seed, so
 both give the same rows (``wall_time_s`` aside). ``markdown``, ``winners`` and ``plot`` report them;
 ``winners`` also names the controllers whose success the cell's episodes cannot tell from the
-best's (``stats.fisher_exact``): 38/40 against 40/40 is not a loss (p = 0.49).
+best's (``stats.fisher_exact``): 38/40 against 40/40 is not a loss (p = 0.49). It ranks by the
+benchmark's success or, with ``key="safe_success_rate"``, by *safe* success: the episodes that
+succeeded with no pair closer than 0.05 m, no D0 exit and no Z0 entry (``evaluation.safe_episodes``),
+so that a controller does not win a cell by success it bought with collisions.
 """
 
 from __future__ import annotations
