@@ -175,7 +175,11 @@ def test_merge_keeps_earlier_rows_and_adds_the_new_ones(tmp_path) -> None:
     assert [r for r in rows if r["policy"] == "hybrid"] == [r for r in old if r["policy"] == "hybrid"]
     conds = list(dict.fromkeys(r["condition"] for r in old))
     assert [r["condition"] for r in rows][::3] == conds  # grouped by condition, in the earlier order
-    assert "| ideal | splay |" in (second / "leaderboard.md").read_text()
+    text = (second / "leaderboard.md").read_text()
+    assert "| ideal | splay |" in text
+    n_new = sum(r["policy"] in ("zero", "splay") for r in rows)
+    assert f"{len(rows)} cells ({n_new} cells computed in " in text
+    assert f"merged from {first / 'leaderboard.csv'}" in text
     assert main([*quick, "--episodes", "3", "--policy", "zero", "--merge", str(first / "leaderboard.csv"),
                  "--out", str(tmp_path / "c")]) == 2
     assert main([*quick, "--merge", str(tmp_path / "nothing.csv"), "--out", str(tmp_path / "d")]) == 2

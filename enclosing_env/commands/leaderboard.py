@@ -187,7 +187,9 @@ def run(args: argparse.Namespace) -> int:
     rows = run_leaderboard(entries, base, ns, conds, episodes, args.seed, address=args.address,
                            batch_size=args.batch_size, log=None if args.quiet else (lambda s: print(s, flush=True)))
     wall = time.perf_counter() - t0
+    done = f"{len(rows)} cells in {wall:.0f} s"
     if previous:
+        done = f"{len(rows)} cells computed in {wall:.0f} s, the others merged from {args.merge}"
         rows = _merge(previous, rows)
     write_rows_csv(rows, out / "leaderboard.csv", ROW_KEYS)
     md = ("## Success at tol 0.01, held for the final 5 s\n" + summary_markdown(rows)
@@ -200,10 +202,10 @@ def run(args: argparse.Namespace) -> int:
           + "\n## Best controller per cell, counting only the safe successes\n\n"
           + markdown_table(winners(rows, key="safe_success_rate"), SAFE_WINNER_COLUMNS)
           + "\n## All figures\n" + markdown(rows, episodes, base.max_time, base.dt)
-          + f"\n{len(rows)} cells in {wall:.0f} s (seed {args.seed}).\n")
+          + f"\n{len(rows)} cells ({done}; seed {args.seed}).\n")
     (out / "leaderboard.md").write_text(md)
     plot(rows, out / "leaderboard.png")
     if not args.quiet:
         print(md)
-    print(f"leaderboard: {len(rows)} cells in {wall:.0f} s; wrote " + ", ".join(str(out / f) for f in FILES))
+    print(f"leaderboard: {len(rows)} cells ({done}); wrote " + ", ".join(str(out / f) for f in FILES))
     return 0
