@@ -309,7 +309,7 @@ def winners(rows: Sequence[Mapping[str, Any]], alpha: float = ALPHA, key: str = 
         for c in dict.fromkeys(r["condition"] for r in rows if r["n"] == n):
             group = [r for r in rows if r["n"] == n and r["condition"] == c]
             best = min(group, key=lambda r: _rank_key(r, key))
-            won = best[key] > 0 or (key == "success_rate" and best["success_rate_fine"] > 0)
+            won = best[key] > 0  # success at tol 0.01 is success at 0.05 too
             tied = []
             if won:
                 k, e = _successes(best, key), int(best["episodes"])

@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.core.dynamics import unicycle_step
 from enclosing_env.core.observation import layout_for
 from enclosing_env.evaluation import evaluate, summarize
 from enclosing_env.policies.registry import make_policy
@@ -423,7 +424,7 @@ def test_behind_a_lagging_estimate_a_robot_driving_past_the_target_stays_out_of_
 
 def _pair_period(flt, p, h, actions_of, k=400):
     """Two robots at positions p (2, 2) and headings h (2,), each reading the other as its nearest
-    robot, filtered by ``flt`` for one period: their distance at k instants of it."""
+    robot, filtered by ``flt`` for one period: their distance at k instants of it, and the actions."""
     rel = p[::-1] - p
     d = np.hypot(*rel.T)
     bearing = np.arctan2(rel[:, 1], rel[:, 0]) - h
@@ -432,25 +433,14 @@ def _pair_period(flt, p, h, actions_of, k=400):
     flt.inner.a = actions_of
     a = flt.act(o)
     t = np.linspace(0.0, flt.inner_config.dt, k)[:, None]
-    v, w = a[:, 0], a[:, 1]
-    small = np.abs(w) < 1e-12
-    sw = np.where(small, 1.0, w)
-    fx = np.where(small, v * t, v * np.sin(w * t) / sw)
-    fy = np.where(small, 0.0, v * (1.0 - np.cos(w * t)) / sw)
-    x = p[:, 0] + np.cos(h) * fx - np.sin(h) * fy
-    y = p[:, 1] + np.sin(h) * fx + np.cos(h) * fy
-    return np.hypot(x[:, 0] - x[:, 1], y[:, 0] - y[:, 1]), a
+    xy = unicycle_step(np.c_[p, h], a, t)[..., :2]  # (k, 2 robots, 2)
+    return np.hypot(*(xy[:, 0] - xy[:, 1]).T), a
 
 
 def _advance(p, h, a, dt):
     """Positions and headings after one period of the exact unicycle arcs ``a`` (2, 2)."""
-    v, w = a[:, 0], a[:, 1]
-    small = np.abs(w) < 1e-12
-    sw = np.where(small, 1.0, w)
-    fx = np.where(small, v * dt, v * np.sin(w * dt) / sw)
-    fy = np.where(small, 0.0, v * (1.0 - np.cos(w * dt)) / sw)
-    step = np.stack([np.cos(h) * fx - np.sin(h) * fy, np.sin(h) * fx + np.cos(h) * fy], axis=1)
-    return p + step, h + w * dt
+    s = unicycle_step(np.c_[p, h], a, dt)
+    return s[:, :2], s[:, 2]
 
 
 class PerRobot(Constant):

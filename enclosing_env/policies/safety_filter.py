@@ -423,7 +423,7 @@ class SafetyFilter:
         pick = np.argmin(np.where(ok, cost, np.inf), axis=1)
         rows = np.arange(len(pick))
         if self.reciprocal > 0.0:  # held by a near robot: turn on the spot, away from it (docstring)
-            spin = 2 * len(s) - 1
+            spin = n_inner - 1  # the turn-away candidate at speed 0
             held = nn & (dn < self.reciprocal) & (vc[rows, pick] == 0.0) & ok[:, spin]
             pick = np.where(held, spin, pick)
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
