@@ -12,7 +12,7 @@ PKG = Path(__file__).resolve().parents[1] / "enclosing_env"
 LAYERS: dict[str, int] = {
     "core": 0,
     "stats": 1, "policies": 1, "evaluation": 1, "render": 1, "reference": 1,
-    "reporting": 2, "robustness": 2, "leaderboard": 2,
+    "reporting": 2, "robustness": 2, "leaderboard": 2, "experiments": 2,
     "env": 3, "vector": 3, "rllib": 3, "actions": 3, "torchrl": 3, "gym_vector": 3, "benchmarl": 3,
     "training": 4,
     "commands": 5, "cli": 5, "__main__": 5,

@@ -48,7 +48,13 @@ error ≥ 0.49 rad in every episode. The neighbour term does avoid collisions: m
 distance 0.108 m over all episodes, none below 0.1 m, against 0.0072 m and 50 % of the episodes
 below 0.1 m with k_v = 0 (the beacon term alone puts every robot on the circle within 5e-4 m).
 Widening the visibility to the formation's chord (d_l = 4, d_0 = 3.53) did not space the robots
-either (5 % success) and degraded the radius; kept as published.
+either within 60 s (5 % success) and degraded the radius. ``ceccarelli`` stays as published.
+
+**Variant ``ceccarelli_wide``** (``CeccarelliWidePolicy``): the source's regime does not fit the
+task — its visibility d_l = 0.45R is shorter than the formation's chord 2R·sin(π/n) for n ≤ 6,
+so its spacing term never acts on the formed circle. The variant sets d_0 to that chord and
+d_l = 4R/3 (4 m at R = 3: the chord of n = 5 is 3.53 m), all else as published. It is documented
+beside the original, never instead of it (docs/protocol.md).
 """
 
 from __future__ import annotations
@@ -137,4 +143,14 @@ class CeccarelliPolicy(LocalController):
         return np.where(sensed[..., None], law, tracking_fallback(f, self.speed, self.k_alpha))
 
 
-__all__ = ["CeccarelliPolicy", "log_gain"]
+class CeccarelliWidePolicy(CeccarelliPolicy):
+    """The ``ceccarelli_wide`` variant (module docstring): d_0 = the formation's chord
+    2R·sin(π/n), d_l = 4R/3; every other parameter as published."""
+
+    def __init__(self, config: EnclosingConfig, **kwargs: float) -> None:
+        n = max(int(config.n_agents), 2)
+        params = {"d0": 2.0 * config.R * math.sin(math.pi / n), "d_l": 4.0 * config.R / 3.0, **kwargs}
+        super().__init__(config, **params)
+
+
+__all__ = ["CeccarelliPolicy", "CeccarelliWidePolicy", "log_gain"]

@@ -40,7 +40,9 @@ no D0 exit); every other episode is the pursuit's **rendezvous mode** — the te
 point and stays there (min distance ~1e-9 m): for the front robot of a bunched team the "robot
 ahead" sits just behind it across the big gap, its chord is short, so it is slow as well (the chord
 is not monotone in the gap beyond ψ⁺ = π). Larger β (1.1·π/n) or other k_r did not remove it. We
-kept the law as published rather than patch it.
+kept the law as written above rather than patch it. It is **not** KS07's law as published: the
+pursuit term follows MBF04/KS07, but the target term is the stand-in range feedback described
+above, so figures of this controller are not figures of KS07.
 
 Verified: the chord/tangent geometry and the signs above by derivation. Not verified: the exact
 form of KS07's law and its gains (we could not retrieve the paper with the search tools); the

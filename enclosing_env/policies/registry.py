@@ -13,6 +13,8 @@ A spec is one of:
   - ``moving_target``   — PD-like range/range-rate law for a moving target; needs ("rates",)
   - ``ceccarelli``      — Ceccarelli et al. (2008) log-gain steering law; needs ("neighbours",),
     uses ("nearest",) when present
+  - ``ceccarelli_wide`` — the same with a visibility that covers the formation's chord (a
+    documented variant, beside the original)
   - ``random``          — uniform in the action box [−v̄, v̄] × [−ω̄, ω̄], from its own seeded generator
   - ``zero``            — v = ω = 0 (the robots stay where they are)
 
@@ -45,7 +47,7 @@ from .base import Policy, check_config, real_observation
 
 #: The policies registered when this module is imported (``available_policies()`` adds later ones).
 BUILTIN_POLICIES = ("hybrid", "hybrid_smooth", "hybrid_safe", "splay", "cyclic_pursuit", "moving_target",
-                    "ceccarelli", "random", "zero")
+                    "ceccarelli", "ceccarelli_wide", "random", "zero")
 
 
 class ZeroPolicy:
@@ -220,6 +222,7 @@ for _name, _factory in (
     ("cyclic_pursuit", _Lazy("enclosing_env.policies.cyclic_pursuit:CyclicPursuitPolicy")),
     ("moving_target", _Lazy("enclosing_env.policies.moving_target:MovingTargetPolicy")),
     ("ceccarelli", _Lazy("enclosing_env.policies.ceccarelli:CeccarelliPolicy")),
+    ("ceccarelli_wide", _Lazy("enclosing_env.policies.ceccarelli:CeccarelliWidePolicy")),
     ("random", RandomPolicy),
     ("zero", ZeroPolicy),
 ):

@@ -1,0 +1,1 @@
+"""Experiments on the simulator: the benchmark protocol, its scoring, results files and leaderboard."""
