@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import socket
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ class Job:
 def run_job(job: Job) -> dict[str, Any]:
     """Evaluate one job; ``{"task", "seed", "episodes": {column: list}}`` plus its wall time."""
     policy, cfg = job.run.build(job.task)
+    _one_thread()
     seed, stream = split_seed(job.split)
     t0 = time.perf_counter()
     ev = evaluate(policy, cfg, job.episodes, seed, split=stream, batch_size=min(job.batch_size, job.episodes),
@@ -58,6 +60,14 @@ def run_job(job: Job) -> dict[str, Any]:
     return {"task": job.task.name, "seed": job.run.seed, "label": getattr(job.run, "label", None),
             "episodes": {k: _plain_list(np.asarray(v)) for k, v in cols.items()},
             "wall_time_s": time.perf_counter() - t0}
+
+
+def _one_thread() -> None:
+    """One torch thread per job: a learned policy's small batches run 7x faster so on a loaded
+    2-core machine (measured: 57.6 -> 7.9 s for a 40-episode job), and jobs run side by side."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def _plain_list(a: np.ndarray) -> list[Any]:
