@@ -189,8 +189,11 @@ whatever the mode; see [world_models.md](world_models.md)):
 {action_table()}
 
 A finite action outside the box is clipped (physical saturation) and counted in
-`infos[agent]["action_clipped"]` / `["clip_count"]`; NaN/inf, a wrong shape, a bool or a missing
-robot raise `ValueError` naming the robot, and nothing is stepped.
+`infos[agent]["action_clipped"]` / `["clip_count"]`; NaN/inf, a wrong shape, a bool, a complex,
+string or object dtype, or a missing robot raise `ValueError` naming the robot (or the dtype),
+and nothing is stepped. Every adapter (PettingZoo, AEC, SB3, Gymnasium vector, TorchRL) applies
+this one check (`core.sim.check_actions`); the batched ones ignore a failed robot's action,
+whatever it holds.
 
 ## Reward (per robot)
 

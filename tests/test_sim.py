@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,21 @@ def test_a_boolean_inside_nested_list_actions_is_refused():
         sim.step([[[True, 1.0], [0.5, 0.0]]])
     np.testing.assert_array_equal(sim.state, before)
     assert sim.steps == 0
+
+
+def test_check_actions_is_the_one_action_check():
+    from enclosing_env.core.sim import check_actions
+
+    with pytest.raises(ValueError, match="contains a boolean"):  # numpy would read it as 1.0
+        check_actions([[True, 0.5]], (1, 2), axes=("slot",))
+    for dtype in (bool, np.complex64, object, "U1", "datetime64[s]"):
+        with pytest.raises(ValueError, match=re.escape(f"dtype {np.dtype(dtype)};")):
+            check_actions(np.zeros((1, 2), dtype), (1, 2))
+    given = np.array([[0.0, 1.0], [np.nan, 7.0], [2, 3]])
+    out = check_actions(given, (3, 2), view=(1, 3, 2), ignore=np.array([[False, True, False]]))
+    np.testing.assert_array_equal(out, [[[0.0, 1.0], [0.0, 0.0], [2.0, 3.0]]])  # ignored: zero
+    assert np.isnan(given[1, 0])  # the input is not modified
+    with pytest.raises(ValueError, match="not finite: nan for env 0, robot 1 [(]v[)]"):
+        check_actions(given, (3, 2), view=(1, 3, 2))
+    with pytest.raises(ValueError, match=r"action for robot_0 has shape \(3,\); expected \(2,\)"):
+        check_actions(np.zeros(3), (2,), what="action for robot_0", axes=())

@@ -21,7 +21,7 @@ from .sensing import Measurements
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import SPLITS, root_entropy
 
-__all__ = ["BatchSim", "PhysicsTrace", "SimState", "StepResult", "check_seed"]
+__all__ = ["BatchSim", "PhysicsTrace", "SimState", "StepResult", "check_actions", "check_seed"]
 
 
 def check_seed(seed: Any) -> int | None:
@@ -31,6 +31,41 @@ def check_seed(seed: Any) -> int | None:
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={safe_repr(seed)} is invalid: must be None or an integer >= 0")
     return int(seed)
+
+
+def check_actions(actions: Any, shape: tuple[int, ...], *, what: str = "action array",
+                  axes: tuple[str, ...] = ("env", "robot"), layout: str = "(B, n, (v, ω))",
+                  view: tuple[int, ...] | None = None, ignore: np.ndarray | None = None) -> np.ndarray:
+    """The one action check of every adapter: ``actions`` of ``shape`` (..., 2) as a float64
+    array of real, finite numbers, reshaped to ``view`` (default ``shape``); ``ValueError``
+    naming ``what`` and the dtype, the shape or the first non-finite entry (its index in ``view``,
+    named by ``axes``) otherwise. A bool anywhere (numpy would read it as 0 or 1), complex,
+    string or object dtypes are refused.
+
+    ``ignore`` (``view[:-1]``, bool): entries nobody applies (dead robots); whatever real value
+    they hold (NaN included) is accepted and returned as 0. The input is never modified."""
+    if not isinstance(actions, np.ndarray) and contains_bool(actions):
+        raise ValueError(f"{what} contains a boolean ({safe_repr(actions)}); expected real numbers (v, ω)")
+    try:
+        a = np.asarray(actions)  # torch tensors (on the CPU) included
+    except Exception:  # noqa: BLE001 - ragged lists, objects whose __array__ raises
+        raise ValueError(f"{what} cannot be read as a {shape} array: {safe_repr(actions)}") from None
+    if a.dtype.kind not in "fiu":  # bool "b", complex "c", strings, objects, dates
+        raise ValueError(f"{what} has dtype {a.dtype}; expected real numbers (v, ω)")
+    if a.shape != shape:
+        raise ValueError(f"{what} has shape {a.shape}; expected {shape} = {layout}")
+    a = a.astype(np.float64, copy=False)
+    if view is not None:
+        a = a.reshape(view)
+    if ignore is not None and ignore.any():
+        a = np.where(ignore[..., None], 0.0, a)  # a new array: the caller's stays as given
+    finite = np.isfinite(a)
+    if not finite.all():
+        *where, k = (int(v) for v in np.argwhere(~finite)[0])
+        at = ", ".join(f"{name} {i}" for name, i in zip(axes, where))
+        at = f" for {at}" if at else ""
+        raise ValueError(f"{what} is not finite: {float(a[(*where, k)])}{at} ({'v' if k == 0 else 'omega'})")
+    return a
 
 
 class BatchSim:
@@ -123,27 +158,9 @@ class BatchSim:
         return first.obs
 
     # ------------------------------------------------------------------ step
-    def check_actions(self, actions: Any) -> np.ndarray:
-        """Validate (B, n, 2) real, finite actions; ValueError names the env and robot."""
-        if not isinstance(actions, np.ndarray) and contains_bool(actions):  # numpy reads True as 1.0
-            raise ValueError(f"actions contain a boolean ({safe_repr(actions)}): expected real numbers (v, ω)")
-        try:
-            a = np.asarray(actions)
-        except Exception:  # noqa: BLE001 - ragged lists, objects whose __array__ raises
-            raise ValueError(f"actions cannot be read as a {(self.B, self.n, 2)} array: "
-                             f"{safe_repr(actions)}") from None
-        if a.shape != (self.B, self.n, 2):
-            raise ValueError(f"actions have shape {a.shape}, expected {(self.B, self.n, 2)} = (B, n, (v, ω))")
-        # dtype.kind "f" is the common case; the subtype test (slow) settles the rest
-        if a.dtype.kind != "f" and (a.dtype == np.bool_ or not (
-                np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer))):
-            raise ValueError(f"actions have dtype {a.dtype}, expected real numbers")
-        a = a.astype(np.float64, copy=False)
-        if not np.isfinite(a).all():
-            b, i, k = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
-            raise ValueError(f"non-finite action {a[b, i, k]!r} for env {b}, robot {i} "
-                             f"({'v' if k == 0 else 'omega'}): actions must be finite")
-        return a
+    def check_actions(self, actions: Any, ignore: np.ndarray | None = None) -> np.ndarray:
+        """Validate (B, n, 2) real, finite actions (``check_actions``); ValueError names the env and robot."""
+        return check_actions(actions, (self.B, self.n, 2), ignore=ignore)
 
     def step(self, actions: Any, *, validated: bool = False, pre_clipped: np.ndarray | None = None) -> StepResult:
         """Advance every environment by dt with physical actions (B, n, 2). Finite actions
