@@ -19,11 +19,15 @@ Contract:
   (``truncations`` all True) and the step after is a reset of the whole batch.
 * Failures (``failures=...``): a failed robot's slot ends with ``terminations = True``; its
   "reset" at the next step makes it a dead slot (zero observation, reward 0, flags False) until
-  the batch's time limit, where it is truncated with every other slot (as in the SB3 adapter).
+  the batch's time limit, where it is truncated with every other slot (as in the SB3 adapter;
+  ``vector.slot_ends`` is the one rule of both). A robot that fails during the last step is
+  terminated, not truncated. A dead slot's action is ignored, whatever it holds (NaN included).
 * Infos follow Gymnasium's vector convention, a dict of arrays with a boolean ``"_key"`` mask per
   key: at the time limit ``is_success`` (the formation holds at the end, per slot of an
   environment); on a failure ``failed``. Other steps return ``{}``.
-* Actions: normalised [−1, 1]² by default (``action_mode="normalized"``), as the SB3 adapter.
+* Actions: normalised [−1, 1]² by default (``action_mode="normalized"``), as the SB3 adapter;
+  a wrong shape, NaN/inf in a live slot, a bool anywhere, complex, string or object dtypes raise
+  ``ValueError`` before anything is stepped (``core.sim.check_actions``).
   ``reset(seed=s)`` takes root seed s (an int, or a list whose first entry is used) — episode
   starts depend only on (seed, episode index); the "train" split of the random streams is the
   default. ``reset(options={"initial_state": ...})`` as the ParallelEnv.
@@ -40,9 +44,9 @@ from gymnasium.vector.utils import batch_space
 
 from .actions import ActionScaler
 from .core.config import EnclosingConfig, safe_repr
-from .core.sim import BatchSim, check_seed
+from .core.sim import BatchSim, check_actions, check_seed
 from .env import robot_spaces, warn_unknown_reset_options
-from .vector import vec_config
+from .vector import slot_ends, vec_config
 
 
 class EnclosingVectorEnv(VectorEnv):
@@ -115,11 +119,8 @@ class EnclosingVectorEnv(VectorEnv):
         if self._pending_reset:  # NEXT_STEP autoreset: this step's actions are ignored
             obs, _ = self.reset()
             return obs, np.zeros(N, np.float32), zeros, zeros.copy(), {}
-        a = np.asarray(actions)
-        if a.shape != (N, 2):
-            raise ValueError(f"actions have shape {a.shape}, expected {(N, 2)} = (B·n slots, (v, ω)) with "
-                             f"B={self.batch_size}, n={self.n_agents}")
-        a = self.sim.check_actions(a.reshape(self.batch_size, self.n_agents, 2))
+        a = check_actions(actions, (N, 2), view=(self.batch_size, self.n_agents, 2), ignore=~self.sim.alive,
+                          layout=f"(B·n slots, (v, ω)) with B={self.batch_size}, n={self.n_agents}")
         physical, pre = self._scaler.to_physical(a)
         res = self.sim.step(physical, validated=True, pre_clipped=pre)
         obs = res.obs.reshape(N, self.obs_dim)
@@ -127,19 +128,15 @@ class EnclosingVectorEnv(VectorEnv):
         if self._dead.any():  # dead slots earn nothing (and observe zeros, from the core)
             rewards[self._dead] = 0.0
         infos: dict[str, Any] = {}
-        died = res.terminated.reshape(N) if res.terminated is not None else zeros
-        if died.any():
-            self._dead |= died
-            infos["failed"], infos["_failed"] = died.copy(), died.copy()
-        if res.truncated.all():
+        ends = slot_ends(res)  # the SB3 adapter's rule: a failure on the last step terminates
+        if ends.failed.any():
+            self._dead |= ends.failed
+            infos["failed"], infos["_failed"] = ends.failed.copy(), ends.failed.copy()
+        if ends.time_limit:
             self._pending_reset = True
-            trunc = ~died  # a robot that failed on the last step terminates
             infos["is_success"] = np.repeat(res.team.holds, self.n_agents)
             infos["_is_success"] = np.ones(N, dtype=bool)
-            return obs, rewards, died.copy(), trunc, infos
-        if res.truncated.any():  # BatchSim steps every environment in lockstep
-            raise RuntimeError("environments of one batch ended on different steps")
-        return obs, rewards, died.copy(), zeros, infos
+        return obs, rewards, ends.failed, ends.truncated, infos
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics: (B, n, 3) float64 (x, y, θ); slot b·n + i reads row b."""

@@ -9,23 +9,31 @@ Contract (what SB3 expects, and what this adapter adds):
 
 * ``reset()`` returns observations (B·n, obs_dim) float32 only; ``reset_infos`` holds one empty
   dict per slot. Seeds from ``seed(s)`` are used at the next ``reset()``: the batch takes root
-  seed ``s`` (the seed of slot 0), so environment b's k-th episode is the ParallelEnv's episode
-  ``k·B + b`` after ``reset(seed=s)`` — starts depend only on (root seed, episode index).
+  seed ``s`` (the seed of slot 0), so environment b's k-th episode is episode ``k·B + b`` of
+  seed s in the adapter's split: the ParallelEnv's episode ``k·B + b`` after ``reset(seed=s)``
+  when it draws from the same split (``parallel_env(split="train")``; its default, "test", is a
+  different family) — starts depend only on (split, root seed, episode index).
 * ``step(actions (B·n, 2))`` returns (obs, rewards float32, dones bool, infos). Actions are
   normalised [−1, 1]² by default here (``action_mode="normalized"``; a config that says
   otherwise wins). Episodes have a fixed length, so all B environments end on the same step;
   then every slot has ``dones = True``, ``infos[k]["terminal_observation"]`` (its last
-  observation), ``infos[k]["TimeLimit.truncated"] = True`` (every end is a time limit, so PPO
-  bootstraps the value) and ``infos[k]["is_success"]`` (the formation holds at the end, docs/metrics.md;
+  observation), ``infos[k]["TimeLimit.truncated"] = True`` (a time limit, so PPO bootstraps
+  the value; except a robot that failed during that last step: see Failures) and
+  ``infos[k]["is_success"]`` (the formation holds at the end, docs/metrics.md;
   SB3 logs it as ``rollout/success_rate``), and the batch is reset automatically.
 * Streams: the adapter draws from the "train" split of the random streams (``core.streams``),
   so no seed given to it reproduces a start or a noise draw of a test set (``evaluate``, the
   commands' tables); ``split="validation"`` / ``"test"`` choose another family.
 * Failures (``failures=...``): a robot that fails ends its slot with ``dones = True``,
   ``TimeLimit.truncated = False`` (a real termination: nothing to bootstrap) and
-  ``infos[k]["failed"] = True``. Until its environment's episode ends, that slot is a dead slot:
-  zero observation, zero reward, ``dones = False``; its action is ignored. At the time limit it
-  ends with every other slot.
+  ``infos[k]["failed"] = True``, also when it fails during the last control step. Until its
+  environment's episode ends, that slot is a dead slot: zero observation, zero reward,
+  ``dones = False``; its action is ignored, whatever it holds (NaN included). At the time limit
+  it ends with every other slot (``TimeLimit.truncated = True``). ``slot_ends`` is the rule,
+  shared with the Gymnasium VectorEnv.
+* Bad actions (a wrong shape, NaN/inf in a live slot, a bool, complex, string or object dtype)
+  raise ``ValueError`` before anything is stepped (``core.sim.check_actions``, every adapter's
+  one check).
 * On the other steps all slots share one empty, read-only info dict (B·n fresh dicts per step
   would add ~15 % to a step at B = 1024); writing to it raises TypeError. SB3's wrappers only
   write to the infos of slots that ended, which are fresh dicts.
@@ -46,15 +54,15 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from .actions import ActionScaler
-from .core.config import EnclosingConfig, contains_bool
-from .core.sim import BatchSim, StepResult, check_seed
+from .core.config import EnclosingConfig
+from .core.sim import BatchSim, StepResult, check_actions, check_seed
 from .env import robot_spaces, warn_unknown_reset_options
 
 RENDER_MODES = ("human", "rgb_array")
@@ -159,38 +167,36 @@ class EnclosingVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        if not isinstance(self._actions, np.ndarray) and contains_bool(self._actions):
-            raise ValueError("actions contain a boolean; expected real numbers (v, ω) per slot")  # numpy: 1.0
-        a = np.asarray(self._actions)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions have shape {a.shape}, expected {(self.num_envs, 2)} = "
-                             f"(B·n slots, (v, ω)) with B={self.batch_size}, n={self.n_agents}")
-        a = self.sim.check_actions(a.reshape(self.batch_size, self.n_agents, 2))
+        N = self.num_envs
+        a = check_actions(self._actions, (N, 2), view=(self.batch_size, self.n_agents, 2), ignore=~self.sim.alive,
+                          layout=f"(B·n slots, (v, ω)) with B={self.batch_size}, n={self.n_agents}")
         physical, pre = self._scaler.to_physical(a)
         res = self.sim.step(physical, validated=True, pre_clipped=pre)
-        obs = res.obs.reshape(self.num_envs, self.obs_dim)
-        rewards = res.reward.reshape(self.num_envs).astype(np.float32)
-        if not res.truncated.any():
-            died = res.terminated.reshape(self.num_envs)
-            if died.any():  # failed robots: their slot ends now, a true termination (no bootstrap)
-                infos: list[dict[str, Any]] = [NO_INFO] * self.num_envs
-                for k in np.flatnonzero(died):
-                    infos[k] = {"terminal_observation": obs[k], "TimeLimit.truncated": False, "is_success": False,
-                                "failed": True}
-                return obs, rewards, died.copy(), infos
-            return obs, rewards, np.zeros(self.num_envs, dtype=bool), [NO_INFO] * self.num_envs
-        if not res.truncated.all():  # BatchSim steps every environment in lockstep
-            raise RuntimeError("environments of one batch ended on different steps")
-        infos = self._end_infos(res, obs)
-        obs = self.sim.reset().reshape(self.num_envs, self.obs_dim)  # auto-reset, next episodes
-        self.reset_infos = [{} for _ in range(self.num_envs)]
-        return obs, rewards, np.ones(self.num_envs, dtype=bool), infos
+        obs = res.obs.reshape(N, self.obs_dim)
+        rewards = res.reward.reshape(N).astype(np.float32)
+        ends = slot_ends(res)
+        if not ends.time_limit:
+            if not ends.failed.any():
+                return obs, rewards, np.zeros(N, dtype=bool), [NO_INFO] * N
+            infos: list[dict[str, Any]] = [NO_INFO] * N
+            for k in np.flatnonzero(ends.failed):
+                infos[k] = _failed_info(obs[k])
+            return obs, rewards, ends.failed, infos
+        infos = self._end_infos(res, obs, ends.failed)
+        obs = self.sim.reset().reshape(N, self.obs_dim)  # auto-reset, next episodes
+        self.reset_infos = [{} for _ in range(N)]
+        return obs, rewards, np.ones(N, dtype=bool), infos
 
-    def _end_infos(self, res: StepResult, obs: np.ndarray) -> list[dict[str, Any]]:
-        """Fresh dicts for the slots that ended (SB3 wrappers rewrite terminal_observation in place)."""
+    def dead_slots(self) -> np.ndarray:
+        """(B·n,) bool: slots of robots that failed before this step; their actions are ignored."""
+        return ~self.sim.alive.reshape(self.num_envs)
+
+    def _end_infos(self, res: StepResult, obs: np.ndarray, failed: np.ndarray) -> list[dict[str, Any]]:
+        """Fresh dicts for the slots that ended (SB3 wrappers rewrite terminal_observation in place):
+        a time limit, except for a robot that failed during this last step."""
         success = np.repeat(res.team.holds, self.n_agents).tolist()
-        return [{"terminal_observation": o, "TimeLimit.truncated": True, "is_success": s}
-                for o, s in zip(obs, success)]
+        return [_failed_info(o) if f else {"terminal_observation": o, "TimeLimit.truncated": True, "is_success": s}
+                for o, s, f in zip(obs, success, failed.tolist())]
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics: (B, n, 3) float64 (x, y, θ) of every robot of
@@ -299,6 +305,32 @@ class EnclosingVecEnv(VecEnv):
         st = self.__dict__.copy()
         st["_viewer"] = None  # a figure does not survive a copy (its canvas is lost): a copy draws its own
         return st
+
+
+class SlotEnds(NamedTuple):
+    """How the slots of one ``BatchSim`` step ended (``slot_ends``), (B·n,) arrays."""
+
+    failed: np.ndarray      # the robot failed during this step: terminated, nothing to bootstrap
+    truncated: np.ndarray   # the time limit, for every slot that did not fail on this step
+    time_limit: bool        # the batch's episodes ended (BatchSim steps them in lockstep)
+
+
+def slot_ends(res: StepResult) -> SlotEnds:
+    """The one end rule of the vector adapters (SB3 and Gymnasium): a robot that fails during a
+    step terminates, even when that step is the last one; at the time limit every other slot is
+    truncated, the dead slots of earlier failures included."""
+    B, n = res.reward.shape
+    failed = np.zeros(B * n, dtype=bool) if res.terminated is None else res.terminated.reshape(B * n).copy()
+    if not res.truncated.any():
+        return SlotEnds(failed, np.zeros(B * n, dtype=bool), False)
+    if not res.truncated.all():
+        raise RuntimeError("environments of one batch ended on different steps")
+    return SlotEnds(failed, ~failed, True)
+
+
+def _failed_info(obs: np.ndarray) -> dict[str, Any]:
+    """The info of a slot whose robot failed this step (a true termination)."""
+    return {"terminal_observation": obs, "TimeLimit.truncated": False, "is_success": False, "failed": True}
 
 
 def _same_options(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:

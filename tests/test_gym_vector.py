@@ -150,3 +150,31 @@ def test_rllib_global_state_option():
     plain, _ = EnclosingMultiAgentEnv({"max_time": 1.0}).reset(seed=2)
     np.testing.assert_array_equal(plain["robot_0"], obs_reset := env.reset(seed=2)[0]["robot_0"]["obs"])
     assert obs_reset.dtype == np.float32
+
+
+@pytest.mark.parametrize("bad, match", [([[True, 0.5]] * 6, "contains a boolean"),
+                                        (np.ones((6, 2), bool), "dtype bool"),
+                                        (np.ones((6, 2), np.complex64), "dtype complex64"),
+                                        ([["0", "0"]] * 6, "dtype <U1"),
+                                        ([[None, 0.0]] * 6, "dtype object")])
+def test_non_real_actions_are_refused_and_nothing_is_stepped(bad, match):
+    envs = EnclosingVectorEnv(batch_size=2, n_agents=3)
+    envs.reset(seed=0)
+    s0 = envs.sim.state.copy()
+    with pytest.raises(ValueError, match=match):  # numpy alone would read [True, 0.5] as (1.0, 0.5)
+        envs.step(bad)
+    assert envs.sim.steps == 0
+    np.testing.assert_array_equal(envs.sim.state, s0)
+
+
+def test_a_dead_slots_action_is_ignored():
+    cfg = {"n_agents": 3, "max_time": 2.0, "failures": {"mode": "vanish", "count": 1, "time": 0.5, "robots": (2,)}}
+    a, b = EnclosingVectorEnv(cfg, batch_size=1), EnclosingVectorEnv(cfg, batch_size=1)
+    a.reset(seed=0), b.reset(seed=0)
+    zeros = np.zeros((3, 2))
+    while a.sim.alive.all():
+        a.step(zeros), b.step(zeros)
+    junk = zeros.copy()
+    junk[2] = np.nan
+    for x, y in zip(a.step(junk)[:4], b.step(zeros)[:4]):
+        np.testing.assert_array_equal(x, y)

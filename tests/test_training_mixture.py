@@ -141,3 +141,16 @@ def test_train_command_conditions_errors(tmp_path, capsys):
     assert main(["train", "--list-conditions"]) == 0
     out = capsys.readouterr().out
     assert "noisy_strong" in out and "mixture world" in out
+
+
+def test_a_bad_action_in_a_later_group_steps_no_group():
+    v = MixtureVecEnv(training_config(max_time=3.0, n_agents=3), ["ideal", "noisy"], num_envs=2, seed=0)
+    v.reset()
+    a = np.zeros((v.num_envs, 2))
+    a[-1, 0] = np.nan  # slot 5: the second group's
+    with pytest.raises(ValueError, match="slot 5"):
+        v.step(a)
+    assert [e.sim.steps for e in v.envs] == [0, 0]  # the first group did not step ahead
+    with pytest.raises(ValueError, match="contains a boolean"):
+        v.step([[0.0, 0.0]] * 5 + [[True, 0.0]])
+    assert [e.sim.steps for e in v.envs] == [0, 0]

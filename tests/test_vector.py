@@ -328,3 +328,89 @@ def test_supersuit_known_problems():
     assert all("TimeLimit.truncated" not in i for i in infos)
     # and the last step's infos are overwritten by the next episode's reset infos
     assert all(i["team"]["time"] == 0.0 for i in infos)
+
+
+# ---------------------------------------------------------------------- failures, dead slots, seeding
+LAST_STEP_FAILURE = {"n_agents": 3, "max_time": 3.0,  # dt 0.05: the last control step is (2.95, 3.0]
+                     "failures": {"mode": "vanish", "count": 1, "time": 2.985, "robots": (1,)}}
+
+
+def test_a_failure_during_the_last_step_is_a_termination_as_in_the_gymnasium_adapter():
+    from enclosing_env.gym_vector import EnclosingVectorEnv
+
+    v = EnclosingVecEnv(LAST_STEP_FAILURE, batch_size=2, seed=0)
+    g = EnclosingVectorEnv(LAST_STEP_FAILURE, batch_size=2)
+    v.reset()
+    g.reset(seed=0)
+    zeros = np.zeros((v.num_envs, 2), np.float32)
+    for _ in range(v.config.n_steps):
+        _, _, dones, infos = v.step(zeros)
+        _, _, term, trunc, ginfo = g.step(zeros)
+    assert dones.all() and v.sim.steps == 0  # the time limit: every slot ended, the batch was reset
+    failed = np.array([i.get("failed", False) for i in infos])
+    np.testing.assert_array_equal(failed, [False, True, False] * 2)  # robot 1 of each environment
+    for info, f in zip(infos, failed):
+        assert info["TimeLimit.truncated"] is (not f)  # the failed robot: nothing to bootstrap
+    np.testing.assert_array_equal(term, failed)  # the two adapters agree, slot by slot
+    np.testing.assert_array_equal(trunc, ~failed)
+    np.testing.assert_array_equal(ginfo["failed"], failed)
+
+
+def test_a_dead_slots_action_is_ignored_whatever_it_holds():
+    cfg = {"n_agents": 3, "max_time": 3.0, "failures": {"mode": "vanish", "count": 1, "time": 0.5, "robots": (1,)}}
+    a, b = EnclosingVecEnv(cfg, batch_size=2, seed=0), EnclosingVecEnv(cfg, batch_size=2, seed=0)
+    a.reset(), b.reset()
+    zeros = np.zeros((a.num_envs, 2), np.float32)
+    while not (~a.sim.alive).any():
+        a.step(zeros), b.step(zeros)
+    dead = ~a.sim.alive.reshape(-1)
+    assert dead.tolist() == [False, True, False] * 2
+    junk = zeros.astype(np.float64)
+    junk[dead] = [[np.nan, np.inf], [-np.inf, 5.0]]
+    given = junk.copy()
+    got, ref = a.step(junk), b.step(zeros)
+    np.testing.assert_array_equal(junk, given)  # the caller's array is not written to
+    for x, y in zip(got[:3], ref[:3]):  # obs, rewards, dones: as if the dead slots held zeros
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.sim.state, b.sim.state)
+    assert a.sim.clip_count.tolist() == b.sim.clip_count.tolist()  # 5.0, outside [−1, 1], is not clipped: not applied
+    live = zeros.copy()
+    live[0] = np.nan  # a live slot's NaN is still refused, before anything is stepped
+    steps = a.sim.steps
+    with pytest.raises(ValueError, match="env 0, robot 0"):
+        a.step(live)
+    assert a.sim.steps == steps
+
+
+@pytest.mark.parametrize("bad, dtype", [(np.ones((6, 2), np.complex64), "complex64"),
+                                        (np.ones((6, 2), bool), "bool"),
+                                        (np.full((6, 2), "1"), "<U1"),
+                                        (np.full((6, 2), 1.0, object), "object")])
+def test_non_real_action_dtypes_are_refused_naming_the_dtype(bad, dtype):
+    v = EnclosingVecEnv({"n_agents": 3}, batch_size=2, seed=0)
+    v.reset()
+    s0 = v.sim.state.copy()
+    with pytest.raises(ValueError, match=f"dtype {dtype}"):
+        v.step(bad)
+    assert v.sim.steps == 0
+    np.testing.assert_array_equal(v.sim.state, s0)
+
+
+def test_environment_bs_kth_episode_is_episode_kB_plus_b_of_the_same_split():
+    # the mapping docs/world_models.md states: episode k·B + b of seed s *in the adapter's split*
+    # ("train"), i.e. of parallel_env(split="train"); the default ParallelEnv ("test") differs
+    B, n, seed = 3, 2, 5
+    v = EnclosingVecEnv({"n_agents": n, "max_cycles": 1}, batch_size=B, seed=seed)
+    v.reset()
+    starts = [v.sim.state.copy()]
+    for _ in range(2):  # each step ends the episodes (max_cycles=1) and auto-resets the batch
+        v.step(np.zeros((v.num_envs, 2), np.float32))
+        starts.append(v.sim.state.copy())
+    train = enclosing_env.parallel_env(n_agents=n, split="train")
+    test = enclosing_env.parallel_env(n_agents=n)
+    for j in range(3 * B):  # ParallelEnv episode j = k·B + b
+        train.reset(seed=seed if j == 0 else None)
+        test.reset(seed=seed if j == 0 else None)
+        k, b = divmod(j, B)
+        np.testing.assert_array_equal(train.state(), starts[k][b])
+        assert not np.array_equal(test.state(), starts[k][b])

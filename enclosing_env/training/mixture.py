@@ -29,6 +29,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from ..core.config import OBS_EXTRAS, PRESETS, EnclosingConfig
+from ..core.sim import check_actions
 from ..vector import EnclosingVecEnv
 
 _PRESET_CONDITIONS = ("noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")
@@ -149,9 +150,10 @@ class MixtureVecEnv(VecEnv):
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
-        a = np.asarray(self._actions)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions have shape {a.shape}, expected {(self.num_envs, 2)}")
+        # One check of the whole array before any group steps (a bad slot in a later group
+        # must not leave the earlier groups a step ahead).
+        a = check_actions(self._actions, (self.num_envs, 2), axes=("slot",), layout="(slots, (v, ω))",
+                          ignore=np.concatenate([e.dead_slots() for e in self.envs]))
         obs, rew, done, infos = [], [], [], []
         for e, lo, hi in zip(self.envs, self._bounds[:-1], self._bounds[1:]):
             e.step_async(a[lo:hi])
