@@ -7,7 +7,10 @@ Layout (``batch_size=[B]``, one agent group ``"robots"`` of shape [B, n]):
 * ``("robots", "observation")`` [B, n, obs_dim] float32: each robot's local observation
   (``enclosing_env.layout(obs_mode)``; Unbounded, since some fields have infinite bounds).
 * ``("robots", "action")`` [B, n, 2] float32, Bounded: [−1, 1]² (normalised, the default here
-  as for the SB3 adapter) or the physical box when ``action_mode="physical"``.
+  as for the SB3 adapter) or the physical box when ``action_mode="physical"``. A wrong shape,
+  NaN/inf for a live robot, or a bool, complex or other non-real dtype raises ``ValueError``
+  before anything is stepped (``core.sim.check_actions``, the check of every adapter); a failed
+  robot's action is ignored.
 * ``("robots", "reward")`` [B, n, 1] float32.
 * ``("robots", "done" | "terminated" | "truncated")`` [B, n, 1] bool: per robot. A robot that
   failed (``failures=...``) is terminated from its failure on (no bootstrap); truncated is the
@@ -57,9 +60,9 @@ from torchrl.envs import EnvBase
 
 from .actions import ActionScaler
 from .core import step as core_step
-from .core.config import EnclosingConfig
+from .core.config import EnclosingConfig, safe_repr
 from .core.observation import layout_for
-from .core.sim import check_seed
+from .core.sim import check_actions, check_seed
 from .core.state import SimState
 from .core.streams import SPLITS, root_entropy
 from .vector import vec_config
@@ -83,7 +86,8 @@ class EnclosingTorchRLEnv(EnvBase):
 
     Args:
         config, preset, **fields: as ``EnclosingVecEnv`` (normalised actions unless chosen).
-        batch_size: B (int) or ``[B]``.
+        batch_size: B (an int) or ``[B]`` (a one-element list, tuple or ``torch.Size``); any other
+            form (``[]``, ``[2, 3]``, a bool, a float) raises ``ValueError``.
         split: the random streams' family ("train" by default).
         info: include the ``info`` entries (default True; False saves ~20 % of a step).
         seed: root seed of the first reset (same as ``set_seed(seed)``).
@@ -95,9 +99,7 @@ class EnclosingTorchRLEnv(EnvBase):
     def __init__(self, config: EnclosingConfig | Mapping[str, Any] | None = None, batch_size: Any = 32, *,
                  split: str = "train", info: bool = True, seed: int | None = None,
                  device: Any = None, preset: str | None = None, **fields: Any) -> None:
-        B = int(batch_size[0]) if isinstance(batch_size, (list, tuple, torch.Size)) else batch_size
-        if isinstance(B, bool) or not isinstance(B, (int, np.integer)) or B < 1:
-            raise ValueError(f"batch_size={batch_size!r} is invalid: must be an integer >= 1")
+        B = _batch_count(batch_size)
         if split not in SPLITS:
             raise ValueError(f"split={split!r} is invalid: must be one of {SPLITS}")
         super().__init__(device=device, batch_size=torch.Size([int(B)]))
@@ -202,11 +204,8 @@ class EnclosingTorchRLEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        a = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
-        if a.shape != (self.B, self.n, 2):
-            raise ValueError(f"actions have shape {a.shape}, expected {(self.B, self.n, 2)}")
-        if not np.isfinite(a).all():
-            raise ValueError("actions must be finite")
+        a = check_actions(tensordict.get((GROUP, "action")).detach().cpu().numpy(), (self.B, self.n, 2),
+                          what=f"action {(GROUP, 'action')}", ignore=~self.world.alive)
         physical, pre = self._scaler.to_physical(a)
         self.world, res = core_step.step(self.config, self.world, physical)
         clipped = res.clipped if pre is None else res.clipped | pre
@@ -261,6 +260,20 @@ class EnclosingTorchRLEnv(EnvBase):
     @property
     def n_agents(self) -> int:
         return self.n
+
+
+def _batch_count(batch_size: Any) -> int:
+    """B from ``batch_size``: an integer >= 1 or a one-element sequence of one (``[B]``,
+    ``(B,)``, ``torch.Size([B])``): the environment has exactly one batch dimension."""
+    value = batch_size
+    if isinstance(batch_size, (list, tuple)):  # torch.Size is a tuple
+        if len(batch_size) != 1:
+            raise ValueError(f"batch_size={safe_repr(batch_size)} is invalid: this environment has one batch "
+                             f"dimension, so give B or [B] (got {len(batch_size)} dimensions)")
+        value = batch_size[0]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"batch_size={safe_repr(batch_size)} is invalid: must be an integer B >= 1 or [B]")
+    return int(value)
 
 
 def _splice(old: Any, new: Any, rows: np.ndarray) -> Any:

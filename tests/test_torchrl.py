@@ -196,3 +196,31 @@ def test_benchmarl_one_command(tmp_path):
           "--minibatch-iters", "1", "--minibatch-size", "20", "--algo-set", "lmbda=0.95", "--out", str(tmp_path)])
     (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     assert list(run.glob("checkpoints/*.pt"))
+
+
+@pytest.mark.parametrize("dtype", ["bool", "complex64"])
+def test_non_real_action_dtypes_are_refused_and_nothing_is_stepped(dtype):
+    import warnings
+
+    env = EnclosingTorchRLEnv({"n_agents": 3}, batch_size=2, seed=0)
+    td = env.reset()
+    s0 = env.world.robots.copy()
+    td["robots", "action"] = torch.ones(2, 3, 2, dtype=getattr(torch, dtype))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not a ComplexWarning: an error
+        with pytest.raises(ValueError, match=f"dtype {dtype}"):
+            env.step(td)
+    assert env.elapsed.tolist() == [0, 0]
+    np.testing.assert_array_equal(env.world.robots, s0)
+
+
+@pytest.mark.parametrize("bad", [[2, 3], [], (), torch.Size([]), [True], [2.0], True, 0, [0], "2"])
+def test_batch_size_other_than_B_or_a_one_element_sequence_is_refused(bad):
+    with pytest.raises(ValueError, match="batch_size="):
+        EnclosingTorchRLEnv({"n_agents": 2}, batch_size=bad)
+
+
+@pytest.mark.parametrize("good", [3, np.int64(3), [3], (3,), torch.Size([3])])
+def test_batch_size_forms(good):
+    env = EnclosingTorchRLEnv({"n_agents": 2}, batch_size=good)
+    assert env.B == 3 and env.batch_size == torch.Size([3])
