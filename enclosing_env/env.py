@@ -17,10 +17,10 @@ from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from . import reference
 from .actions import ActionScaler
-from .core.config import EnclosingConfig, contains_bool, safe_repr, validate_states
+from .core.config import EnclosingConfig, safe_repr, validate_states
 from .core.observation import layout_for
 from .core.reward import REWARD_COMPONENTS
-from .core.sim import BatchSim, StepResult
+from .core.sim import BatchSim, StepResult, check_actions
 
 #: The one name of the environment: PettingZoo's registry, ``metadata["name"]`` and RLlib's registry.
 ENV_ID = "enclosing/TargetEnclosing-v1"
@@ -252,23 +252,9 @@ class EnclosingParallelEnv(ParallelEnv):
         return out
 
     def check_action(self, agent: str, a: Any) -> np.ndarray:
-        """One robot's action as a (2,) real, finite array; ``ValueError`` naming the robot otherwise."""
-        if not (isinstance(a, np.ndarray) and a.dtype.kind in "fiu"):
-            if contains_bool(a):  # numpy would read [True, 1.0] as (1.0, 1.0)
-                raise ValueError(f"action for {agent} contains a boolean ({safe_repr(a)}); "
-                                 "expected two real numbers (v, omega)")
-            try:
-                a = np.asarray(a)
-            except Exception:  # noqa: BLE001 - anything unreadable is a bad action
-                raise ValueError(f"action for {agent} is not an array of two numbers: {safe_repr(a)}") from None
-            if a.dtype.kind not in "fiu":
-                raise ValueError(f"action for {agent} has dtype {a.dtype} ({safe_repr(a)}); "
-                                 "expected two real numbers (v, omega)")
-        if a.shape != (2,):
-            raise ValueError(f"action for {agent} has shape {a.shape}; expected (2,) = (v, omega)")
-        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
-            raise ValueError(f"action for {agent} is not finite: {safe_repr(a)}")
-        return a
+        """One robot's action as a (2,) real, finite float64 array (``core.sim.check_actions``,
+        the check of every adapter); ``ValueError`` naming the robot otherwise."""
+        return check_actions(a, (2,), what=f"action for {agent}", axes=(), layout="(v, omega)")
 
     def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray | None:
         """(1, n, 2) actions in one call when every action is a real (2,) ndarray and all are
@@ -388,13 +374,20 @@ class _CheckedAEC(parallel_to_aec_wrapper):
 
     The plain wrapper stores actions until the last robot acts: an early robot's bad action then
     fails every later ``step()`` (it is replayed) until ``reset()``. Here it is refused at once,
-    nothing is stored, and the same robot may act again."""
+    nothing is stored, and the same robot may act again. What is stored is a checked copy (a
+    caller reusing its action buffer cannot change it afterwards), and a done robot's step must
+    be ``None`` (anything else is refused, and nothing changes)."""
 
     def step(self, action: Any) -> None:
         agent = self.agent_selection
-        if not (self.terminations.get(agent) or self.truncations.get(agent)):
-            self.env.check_action(agent, action)
-        super().step(action)
+        if self.terminations.get(agent) or self.truncations.get(agent):
+            if action is not None:  # the plain wrapper would drop the robot's entry, then assert
+                raise ValueError(f"{agent} is done (terminated or truncated): its step takes None, "
+                                 f"got {safe_repr(action)}")
+            super().step(None)
+            return
+        # Store the checked copy: a later change to the caller's array cannot reach the joint step.
+        super().step(self.env.check_action(agent, action).copy())
 
 
 def env(render_mode: str | None = None, **kwargs: Any) -> OrderEnforcingWrapper:

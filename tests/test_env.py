@@ -253,3 +253,34 @@ def test_proximity_and_z0_penalties():
     plain.reset(options={"initial_state": init})
     _, _, _, _, info = plain.step({a: np.zeros(2) for a in plain.agents})
     assert plain.sim.measurements.nearest is None and info["robot_0"]["reward_components"]["proximity"] == 0.0
+
+
+def test_aec_stores_a_copy_of_each_checked_action():
+    e = enclosing_env.env(n_agents=3)
+    e.reset(seed=0)
+    buf = np.zeros(2)  # a policy reusing its output buffer
+    e.step(buf)
+    buf[0] = np.nan  # after robot_0 acted: its stored action must not change
+    e.step(np.zeros(2))
+    e.step(np.zeros(2))  # robot_2: the team steps with robot_0's action as given
+    assert e.unwrapped.sim.steps == 1
+    for _ in range(3):  # and goes on
+        e.step(np.zeros(2))
+    assert e.unwrapped.sim.steps == 2
+
+
+def test_aec_refuses_an_action_for_a_done_robot_and_changes_nothing():
+    e = enclosing_env.env(n_agents=3, max_time=3.0, failures={"mode": "vanish", "count": 1, "time": 0.5,
+                                                              "robots": (1,)})
+    e.reset(seed=0)
+    while not e.terminations[e.agent_selection]:
+        e.step(np.zeros(2))
+    dead, steps = e.agent_selection, e.unwrapped.sim.steps
+    with pytest.raises(ValueError, match=f"{dead} is done .* takes None"):
+        e.step(np.zeros(2))
+    assert e.agent_selection == dead and e.unwrapped.sim.steps == steps
+    e.step(None)  # PettingZoo's dead step still works
+    assert e.agent_selection != dead and dead not in e.agents
+    for _ in range(2 * len(e.agents)):
+        e.step(np.zeros(2))
+    assert e.unwrapped.sim.steps == steps + 2
