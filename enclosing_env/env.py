@@ -254,6 +254,9 @@ class EnclosingParallelEnv(ParallelEnv):
     def check_action(self, agent: str, a: Any) -> np.ndarray:
         """One robot's action as a (2,) real, finite float64 array (``core.sim.check_actions``,
         the check of every adapter); ``ValueError`` naming the robot otherwise."""
+        if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (2,) and math.isfinite(a[0]) \
+                and math.isfinite(a[1]):
+            return a  # what policies give (the AEC checks every call): the same answer, sooner
         return check_actions(a, (2,), what=f"action for {agent}", axes=(), layout="(v, omega)")
 
     def _stack_actions(self, actions: Mapping[str, Any]) -> np.ndarray | None:
