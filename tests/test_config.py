@@ -104,3 +104,28 @@ def test_start_states_refuse_bools():
         EnclosingConfig(init="given", n_agents=1, initial_state=[[True, 1.0, 0.0]])
     with pytest.raises(ValueError, match="a boolean"):
         EnclosingConfig(init="given", n_agents=1, initial_state=((4.0, np.bool_(False), 0.0),))
+
+
+@pytest.mark.parametrize("field, overrides", [
+    ("dt", dict(dt=1e12, max_time=1e12)),                     # h = 0.01 by default: 1e14 samples a step
+    ("dt", dict(dt=1000.0, max_time=2000.0)),                 # 1e5 samples a step
+    ("physics_dt", dict(physics_dt=1e-9)),                   # 5e7 samples a step
+    ("physics_dt", dict(dt=0.1, physics_dt=0.1 / 20_000)),
+])
+def test_a_physics_trace_too_large_for_memory_is_refused(field, overrides):
+    import enclosing_env
+    from enclosing_env.core.config import MAX_SUBSTEPS
+    from enclosing_env.core.sim import BatchSim
+
+    for build in (lambda: EnclosingConfig(**overrides), lambda: enclosing_env.parallel_env(**overrides),
+                  lambda: BatchSim(EnclosingConfig().replace(**overrides), 1)):
+        with pytest.raises(ValueError, match=rf"{field}=.*<= MAX_SUBSTEPS = {MAX_SUBSTEPS}"):
+            build()
+    # at the bound: accepted, and a step runs (the trace holds MAX_SUBSTEPS instants)
+    cfg = EnclosingConfig(n_agents=2, dt=0.1, physics_dt=0.1 / MAX_SUBSTEPS, max_cycles=1)
+    assert cfg.substeps == MAX_SUBSTEPS
+    sim = BatchSim(cfg, 1)
+    sim.reset(seed=0)
+    sim.step(np.zeros((1, 2, 2)))
+    # the default physics step stays within the bound up to dt = MAX_SUBSTEPS · 0.01
+    assert EnclosingConfig(dt=MAX_SUBSTEPS * 0.01, max_time=MAX_SUBSTEPS * 0.01).substeps == MAX_SUBSTEPS

@@ -146,3 +146,43 @@ def test_the_task_speed_check_uses_the_slowest_possible_robot():
 def test_failures_off_ignore_count():
     # mode "none": nothing fails, the count is not a constraint
     EnclosingConfig(n_agents=2, failures={"mode": "none", "count": 3})
+
+
+def _refused(field: str, **overrides) -> str:
+    """Refused naming ``field`` by the config, by ``replace`` (evaluation_config's path) and by the env."""
+    for build in (lambda: EnclosingConfig(**overrides), lambda: EnclosingConfig().replace(**overrides),
+                  lambda: enclosing_env.parallel_env(**overrides)):
+        with pytest.raises(ValueError, match=field.replace(".", r"\.")) as err:
+            build()
+    return str(err.value)
+
+
+def test_a_delay_no_command_outlives_is_refused():
+    # 200 steps: with a delay of 200 or more no command ever arrives (zero actions throughout)
+    msg = _refused("actuator_noise.delay", dt=0.05, max_time=10.0, actuator_noise={"delay": 250})
+    assert "< 200" in msg
+    _refused("actuator_noise.delay", dt=0.05, max_cycles=200, actuator_noise={"delay": 200})
+    assert EnclosingConfig(dt=0.05, max_cycles=200, actuator_noise={"delay": 199}).actuator_noise.delay == 199
+
+
+def test_a_failure_window_beyond_the_episode_is_refused():
+    # (10, 1000) in a 60 s episode: about 95 % of the draws would fall after its end
+    msg = _refused("failures.time", failures={"mode": "vanish", "time": (10.0, 1000.0)})
+    assert "<= 60" in msg
+    _refused("failures.time", max_cycles=100, dt=0.05, failures={"mode": "stall", "time": (1.0, 5.01)})
+    # both ends within the episode: accepted, the end may be the episode's last instant
+    assert EnclosingConfig(failures={"mode": "vanish", "time": (10.0, 60.0)}).failures.time == (10.0, 60.0)
+    assert EnclosingConfig(dt=0.1, max_time=0.3, failures={"mode": "vanish", "time": (0.1, 0.3)}).n_steps == 3
+    # with the failures off the window is no constraint (the default (10, 30) in a short episode)
+    EnclosingConfig(max_time=5.0, failures={"mode": "none", "time": (10.0, 30.0)})
+
+
+@pytest.mark.parametrize("robots", [{2: "x"}, {2}, "2", b"\x02", (i for i in [2]), 2, [2.0], [True], np.array([2.0]),
+                                    {"a": 2}.values()])
+def test_failed_robots_must_be_a_sequence_of_indices(robots):
+    _refused("failures.robots", failures={"mode": "vanish", "count": 1, "robots": robots})
+
+
+@pytest.mark.parametrize("robots", [[2], (2,), np.array([2]), range(2, 3), [np.int64(2)]])
+def test_failed_robots_accept_lists_tuples_and_integer_arrays(robots):
+    assert EnclosingConfig(failures={"mode": "vanish", "count": 1, "robots": robots}).failures.robots == (2,)

@@ -201,7 +201,7 @@ def test_large_batches_take_no_other_numerical_path(name):
     from enclosing_env.core import step as core_step
     from enclosing_env.core.streams import root_entropy
 
-    c = _preset(name, obs_extras=("rates", "age", "nearest", "neighbours"), max_cycles=10)
+    c = _preset(name, obs_extras=("rates", "age", "nearest", "neighbours"), max_cycles=12)  # QUICK_FAIL ends at 0.6 s
     root = root_entropy(23)
     big_state, big = core_step.reset(c, root, np.arange(80))
     picks = (0, 41, 79)

@@ -37,6 +37,11 @@ OBS_MODES = ("raw", "sincos", "rl", "rl_nn")
 OBS_EXTRAS = ("rates", "age", "nearest", "neighbours")
 #: Largest physics step (s): the resolution of target motion, failures and safety metrics.
 PHYSICS_DT_MAX = 0.01
+#: Most physics instants per control step, k = dt / h. A step's physics trace
+#: (``core.state.PhysicsTrace``) holds every instant of every robot of every environment —
+#: positions alone are k·B·n·2 float64 — so an unbounded k (dt = 1e12 at the default h asks for
+#: petabytes, physics_dt = 1e-9 for gigabytes a step) would fail in the first step, not here.
+MAX_SUBSTEPS = 10_000
 
 #: Largest size accepted for scales (R, v̄, ω̄, dt, max_time, square_size, a finite sensing radius,
 #: reward weights) and coordinates (target, start positions). Beyond it, v̄·dt, ω̄·dt, (2R)²,
@@ -249,6 +254,7 @@ class EnclosingConfig:
                 raise ValueError(f"physics_dt={self.physics_dt!r} is invalid: must be > 0 and divide dt={self.dt!r} "
                                  "a whole number of times")
             set_(self, "physics_dt", h)
+        self._check_substeps()
         extras = self.obs_extras
         if isinstance(extras, str) or not isinstance(extras, (tuple, list)):
             raise ValueError(f"obs_extras={safe_repr(extras)} is invalid: must be a list drawn from {OBS_EXTRAS}")
@@ -262,6 +268,9 @@ class EnclosingConfig:
             if rng is not None and rng[1] > bound:
                 raise ValueError(f"actuator_noise.{name}_range={list(rng)!r} is invalid: must lie within "
                                  f"(0, {name}={bound!r}]")
+        if act.delay >= self.n_steps:
+            raise ValueError(f"actuator_noise.delay={act.delay!r} is invalid: must be < {self.n_steps}, the "
+                             "episode's number of control steps (no command would arrive before it ends)")
         tm = self.target_motion
         slowest = act.v_max_range[0] if act.v_max_range is not None else self.v_max
         if tm.speed >= slowest:
@@ -278,6 +287,24 @@ class EnclosingConfig:
             if fl.earliest >= self.episode_time:
                 raise ValueError(f"failures.time={fl.time!r} is invalid: must start before the episode ends "
                                  f"({self.episode_time:g} s)")
+            # a relative 1e-9 forgives the rounding of n_steps·dt (as failure_step does)
+            if isinstance(fl.time, tuple) and fl.time[1] > self.episode_time * (1.0 + 1e-9):
+                raise ValueError(f"failures.time={list(fl.time)!r} is invalid: the failure window must lie within "
+                                 f"the episode, its end <= {self.episode_time:g} s (n_steps·dt); a draw beyond "
+                                 "it would be no failure at all")
+
+    def _check_substeps(self) -> None:
+        """k = dt / h within ``MAX_SUBSTEPS``: the physics trace of a step must fit in memory."""
+        k = self.substeps
+        if k <= MAX_SUBSTEPS:
+            return
+        why = (f"must be <= MAX_SUBSTEPS = {MAX_SUBSTEPS} physics instants per control step (the physics trace "
+               "holds each of them for every robot)")
+        if self.physics_dt is None:
+            raise ValueError(f"dt={self.dt!r} is invalid: at the default physics step (<= {PHYSICS_DT_MAX} s) it "
+                             f"spans {k} physics instants, which {why}; give physics_dt >= dt / {MAX_SUBSTEPS}")
+        raise ValueError(f"physics_dt={self.physics_dt!r} is invalid: dt / physics_dt = {k} physics instants, which "
+                         f"{why}")
 
     # ------------------------------------------------------------------ derived quantities
     @property

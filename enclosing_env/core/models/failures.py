@@ -14,6 +14,7 @@ The failure instant is the first physics step at or after the drawn time.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,9 +48,9 @@ class Failures:
         else:
             set_(self, "time", real_in("failures.time", t, 0.0))
         if self.robots is not None:
-            if isinstance(self.robots, (str, bytes, set, frozenset)) or not hasattr(self.robots, "__iter__"):
+            if not _is_index_sequence(self.robots):  # a dict, set or generator has no order to take
                 raise ValueError(f"failures.robots={safe_repr(self.robots)} is invalid: "
-                                 "must be a list of robot indices")
+                                 "must be a list of robot indices (a sequence of ints, or a 1-D integer array)")
             idx = list(self.robots)
             for i in idx:
                 check_int("failures.robots[...]", i, 0)
@@ -67,6 +68,13 @@ class Failures:
     @property
     def earliest(self) -> float:
         return self.time[0] if isinstance(self.time, tuple) else float(self.time)
+
+
+def _is_index_sequence(value: object) -> bool:
+    """A list, tuple, range or 1-D integer array: an ordered sequence, not a string of characters."""
+    if isinstance(value, np.ndarray):
+        return value.ndim == 1 and value.dtype.kind in "iu"
+    return isinstance(value, Sequence) and not isinstance(value, (str, bytes, bytearray))
 
 
 def draw_failure(model: Failures, n: int, rng: np.random.Generator) -> tuple[np.ndarray, float]:
