@@ -14,6 +14,7 @@ from enclosing_env.training.mixture import (  # noqa: E402
     MIXTURES,
     TRAIN_CONDITIONS,
     MixtureVecEnv,
+    condition_config,
     group_seed,
     parse_conditions,
 )
@@ -141,3 +142,9 @@ def test_train_command_conditions_errors(tmp_path, capsys):
     assert main(["train", "--list-conditions"]) == 0
     out = capsys.readouterr().out
     assert "noisy_strong" in out and "mixture world" in out
+
+
+def test_a_failure_window_the_episode_only_partly_covers_is_moved_into_it():
+    cfg = training_config(max_time=25.0, n_agents=3)  # the presets' 20-30 s window ends after the episode
+    assert condition_config(cfg, "failures").failures.time == (25.0 / 3.0, 12.5)
+    assert condition_config(training_config(max_time=40.0, n_agents=3), "failures").failures.time == (20.0, 30.0)

@@ -98,8 +98,8 @@ def condition_config(config: EnclosingConfig, name: str, extras: tuple[str, ...]
     ov.pop("obs_extras", None)
     ex = union_extras(config, [name]) if extras is None else tuple(extras)
     fl = ov.get("failures")
-    if fl is not None and isinstance(fl.get("time"), tuple) and fl["time"][0] >= config.episode_time:
-        # a failure the episode would never reach: a third to half-way through it instead
+    if fl is not None and isinstance(fl.get("time"), tuple) and fl["time"][1] > config.episode_time:
+        # a window the episode would not cover (a config refuses it): a third to half-way through it instead
         ov["failures"] = {**fl, "time": (config.episode_time / 3.0, config.episode_time / 2.0)}
     return config.replace(obs_extras=ex, **ov)
 
