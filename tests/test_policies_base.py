@@ -54,3 +54,59 @@ def test_policies_refuse_what_is_not_an_observation_or_a_config() -> None:
         RandomPolicy(cfg, seed="a")
     with pytest.raises(ValueError, match="gains=.* is invalid"):
         HybridPolicy(cfg, gains={"k1": 0.3})
+
+
+class _Anything:
+    """An inner controller that takes whatever it is given: the wrapper must check on its own."""
+
+    def act(self, obs):
+        return np.zeros(np.shape(obs)[:-1] + (2,))
+
+
+def _not_real(obs: np.ndarray) -> list[tuple[np.ndarray, str]]:
+    """The observation, well shaped, as strings, complex numbers and booleans."""
+    return [(obs.astype(str), "dtype <U"), (obs.astype(np.complex64), "dtype complex64"),
+            (obs > 0.5, "dtype bool")]
+
+
+def _registered() -> list[str]:
+    from enclosing_env.policies.registry import available_policies
+
+    return list(available_policies())
+
+
+@pytest.mark.parametrize("name", _registered())
+def test_every_registered_policy_refuses_observations_that_are_not_real_numbers(name) -> None:
+    import warnings
+
+    from controller_checks import real_obs
+
+    from enclosing_env.core.config import EnclosingConfig
+    from enclosing_env.policies.registry import make_policy, with_required_extras
+
+    cfg = with_required_extras(EnclosingConfig(n_agents=3), name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)   # hybrid: the paper's k1
+        pol = make_policy(name, cfg, seed=0)
+    obs = real_obs(cfg, batch=2)
+    assert pol.act(obs).shape == (2, 3, 2)
+    for bad, dtype in _not_real(obs):
+        with pytest.raises(ValueError, match=f"observation.*{dtype}"):
+            pol.act(bad)
+
+
+@pytest.mark.parametrize("wrapper", ["Estimator", "SafetyFilter"])
+def test_the_estimator_and_the_safety_filter_refuse_observations_that_are_not_real_numbers(wrapper) -> None:
+    from controller_checks import real_obs
+
+    from enclosing_env.core.config import EnclosingConfig
+    from enclosing_env.policies.estimator import Estimator
+    from enclosing_env.policies.safety_filter import SafetyFilter
+
+    cfg = EnclosingConfig(n_agents=3, dt=0.1, obs_mode="rl", obs_extras=("rates", "age"))
+    ctrl = Estimator(_Anything(), cfg) if wrapper == "Estimator" else SafetyFilter(_Anything(), cfg)
+    obs = real_obs(ctrl.config, batch=2)
+    assert ctrl.act(obs).shape == (2, 3, 2)
+    for bad, dtype in _not_real(obs):
+        with pytest.raises(ValueError, match=f"observation.*{dtype}"):
+            ctrl.act(bad)

@@ -16,6 +16,7 @@ from ..core.config import EnclosingConfig
 from ..core.dynamics import saturate
 from ..core.observation import layout_for
 from ..core.sensing import orbit_errors
+from .base import real_observation
 
 #: Floor on distances used as denominators (d_i0 = 0 exactly has no defined bearing).
 D_FLOOR = 1e-9
@@ -86,10 +87,8 @@ class LocalController:
         self._idx = {name: self.layout[name] for name in names}
 
     def _fields(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        o = np.asarray(obs, dtype=np.float64)
-        if o.ndim < 1 or o.shape[-1] != self.layout.dim:
-            raise ValueError(f"observation has shape {o.shape}, expected (..., {self.layout.dim}) "
-                             f"for obs_mode={self.config.obs_mode!r}, obs_extras={self.config.obs_extras!r}")
+        what = f"observation (obs_mode={self.config.obs_mode!r}, obs_extras={self.config.obs_extras!r})"
+        o = real_observation(obs, self.layout.dim, what).astype(np.float64, copy=False)
         if not np.all(np.isfinite(o)):
             raise ValueError("observation contains non-finite values")
         f = {name: o[..., i] for name, i in self._idx.items()}

@@ -124,6 +124,7 @@ from ..core.config import EnclosingConfig
 from ..core.dynamics import unicycle_step, wrap_angle
 from ..core.observation import RL_FIELDS, layout_for, rl_features
 from ._common import check_param, reset_inner
+from .base import real_observation
 
 
 @dataclass(frozen=True)
@@ -525,10 +526,7 @@ class Estimator:
 
     # ----------------------------------------------------------------- act
     def act(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs)
-        if obs.ndim < 1 or obs.shape[-1] != self._dim:
-            raise ValueError(f"observations have shape {obs.shape}, expected (..., {self._dim}) "
-                             "(the inner controller's layout)")
+        obs = real_observation(obs, self._dim, "observation (the inner controller's layout)")
         flat = obs.reshape(-1, self._dim)
         shown, ctx = self.observe(flat)
         shown = shown.astype(obs.dtype if obs.dtype.kind == "f" else np.float32)

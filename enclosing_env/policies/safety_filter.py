@@ -114,6 +114,7 @@ from ..core.config import OBS_EXTRAS, EnclosingConfig
 from ..core.dynamics import unicycle_step
 from ..core.observation import layout_for
 from ._common import check_param, reset_inner
+from .base import real_observation
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
 #: memory radius (m), still tolerance (m), the angular neighbours' band (m; 0: not guarded), the
@@ -362,10 +363,8 @@ class SafetyFilter:
         """The filtered actions for ``obs`` (..., dim). ``readings``: the robot's own target reading
         (range, bearing), each of ``obs``'s leading shape, in the frame of ``obs``, range NaN where
         there is none; the edge bounds then hold for it as well as for ``obs``'s target."""
-        obs = np.asarray(obs)
-        if obs.shape[-1] != self._dim:
-            raise ValueError(f"observations have {obs.shape[-1]} fields, expected {self._dim} (the filter's "
-                             "layout: the inner policy's plus the nearest robot)")
+        obs = real_observation(obs, self._dim, "observation (the filter's layout: the inner policy's plus the "
+                               "nearest robot)")
         lead = obs.shape[:-1]
         if readings is not None:
             if len(readings) != 2:
