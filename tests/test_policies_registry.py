@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -110,3 +111,25 @@ def test_specs_resolve_names_then_module_callable() -> None:
 def test_missing_extras_error_names_the_group() -> None:
     with pytest.raises(ValueError, match=r"needs the observation group\(s\) \('nearest',\)"):
         make_policy("hybrid_safe", EnclosingConfig())
+
+
+#: A factory with a keyword bound by mistake (ZeroPolicy takes no ``bogus``): the user's error.
+_bad_keyword = functools.partial(registry.ZeroPolicy, bogus=1)
+
+
+def _refuses_config(config):
+    raise ValueError("needs a bigger team")
+
+
+@pytest.mark.parametrize("factory, why", [("_bad_keyword", r"TypeError: .*bogus"),
+                                          ("_refuses_config", "needs a bigger team")])
+def test_a_factory_that_fails_is_a_value_error_naming_the_policy_by_name_and_by_path(scratch_name, factory, why):
+    scratch_name("failing")
+    register_policy("failing", globals()[factory])
+    with pytest.raises(ValueError, match=f"policy 'failing'.*{why}") as by_name:
+        make_policy("failing", CFG)
+    spec = f"{__name__}:{factory}"
+    with pytest.raises(ValueError, match=f"policy '{spec}'.*{why}") as by_path:
+        make_policy(spec, CFG)
+    # the two paths give the same message, but for the spec they name
+    assert str(by_name.value).replace("'failing'", "") == str(by_path.value).replace(f"'{spec}'", "")

@@ -23,6 +23,9 @@ A spec is one of:
 Third-party policies join the names with ``register_policy(name, factory)``: ``factory(config)``
 (or ``factory(config, seed=seed)`` when it takes a ``seed`` argument) returns the policy.
 ``required_extras(name)`` tells which ``obs_extras`` groups a registered policy needs.
+A factory that raises ``TypeError`` (it cannot be called with the config: other arguments, or a
+bad keyword bound into it) or ``ValueError`` (it refused the config) makes ``make_policy`` raise
+a ``ValueError`` naming the policy, by either path.
 
 Every policy returns physical (v, ω), shape (..., 2) for observations (..., obs_dim).
 """
@@ -231,22 +234,32 @@ def make_policy(spec: str, config: EnclosingConfig, *, seed: int | None = None) 
     """Build the policy named by ``spec`` for ``config`` (see the module docstring).
 
     Registered names are resolved first, then ``module:callable``. ``seed`` is passed to
-    factories that take one (``random``); the other built-in policies are deterministic.
-    Raises ``ValueError`` with the reason when the spec cannot be resolved.
+    registered factories that take one (``random``); the other built-in policies are deterministic.
+    Raises ``ValueError`` naming ``spec`` with the reason when the spec cannot be resolved or its
+    factory fails with a ``TypeError`` or ``ValueError`` (both paths alike).
     """
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"policy={spec!r} is invalid: use one of {available_policies()} or 'module:callable'")
     check_config(config)
     if spec in _REGISTRY:
         factory = _REGISTRY[spec]
-        policy = factory(config, seed=seed) if _takes_seed(factory) else factory(config)
-        return _checked(spec, policy)
+        return _built(spec, lambda: factory(config, seed=seed) if _takes_seed(factory) else factory(config))
     if ":" not in spec:
         raise ValueError(f"policy {spec!r} is unknown: use one of {available_policies()} or 'module:callable'")
     factory = _resolve(spec)
+    return _built(spec, lambda: factory(config))
+
+
+def _built(spec: str, call: Callable[[], object]) -> Policy:
+    """The policy ``call()`` builds, whichever path found its factory. A ``TypeError`` there means
+    the factory cannot be called with the config — it takes other arguments, or was given a bad
+    keyword (``functools.partial(Cls, bogus=1)``) — and a ``ValueError`` that it refused the
+    config or a parameter: the user's error either way, a ``ValueError`` naming the policy."""
     try:
-        policy = factory(config)
-    except (TypeError, ValueError) as err:  # not a factory of one argument, or it refused the config
-        raise ValueError(f"policy {spec!r} is not a policy factory: calling it with the config "
-                         f"failed ({err})") from None
+        policy = call()
+    except TypeError as err:
+        raise ValueError(f"policy {spec!r} is not a policy factory of this config: calling it with the config "
+                         f"failed (TypeError: {err})") from err
+    except ValueError as err:
+        raise ValueError(f"policy {spec!r}: {err}") from err
     return _checked(spec, policy)
