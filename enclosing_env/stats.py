@@ -10,6 +10,7 @@ count, no SciPy in the core install.
 from __future__ import annotations
 
 import math
+import numbers
 
 #: A two-sided p-value at or above this: the two rates are not told apart (a tie).
 ALPHA = 0.05
@@ -17,12 +18,15 @@ ALPHA = 0.05
 Z95 = 1.959963984540054
 
 
-def _check_count(name: str, k: int, n: int) -> None:
+def _check_count(name: str, k: int, n: int) -> tuple[int, int]:
+    """(k, n) as ints: integers >= 0 (numpy's too, which count rows of a table), k <= n. Bools
+    and floats are refused: True is no count, and 38.0 is a mean, not a tally."""
     for label, v in ((name, k), (f"{name} episodes", n)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 0:
             raise ValueError(f"{label}={v!r} is invalid: must be a non-negative integer")
     if k > n:
         raise ValueError(f"{name}={k} is invalid: more successes than its {n} episodes")
+    return int(k), int(n)
 
 
 def _log_comb(n: int, k: int) -> float:
@@ -34,8 +38,8 @@ def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> float:
     rate: the probability, under the hypergeometric law of the 2×2 table with its margins fixed,
     of every table at most as likely as the observed one (R's and SciPy's convention, with the
     same relative tolerance of 1e-7 for ties in probability). 1.0 when either sample is empty."""
-    _check_count("k1", k1, n1)
-    _check_count("k2", k2, n2)
+    k1, n1 = _check_count("k1", k1, n1)
+    k2, n2 = _check_count("k2", k2, n2)
     if n1 == 0 or n2 == 0:
         return 1.0
     total, succ = n1 + n2, k1 + k2
@@ -48,7 +52,7 @@ def fisher_exact(k1: int, n1: int, k2: int, n2: int) -> float:
 
 def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """The Wilson score interval of a rate k/n (default: 95 %); (0, 1) when n = 0."""
-    _check_count("k", k, n)
+    k, n = _check_count("k", k, n)
     if not (isinstance(z, (int, float)) and math.isfinite(z) and z > 0):
         raise ValueError(f"z={z!r} is invalid: must be a finite number > 0")
     if n == 0:
@@ -56,4 +60,7 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     p, z2 = k / n, z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # The exact interval always holds p (its ends are the roots of a quadratic that is negative at
+    # p); in floating point centre ± half can miss it by an ulp (k = n = 10 gives 1 − 2⁻⁵³ as the
+    # upper end), so the ends are widened to p where round-off put them on the wrong side.
+    return max(0.0, min(centre - half, p)), min(1.0, max(centre + half, p))

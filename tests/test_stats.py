@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -59,7 +60,7 @@ def test_wilson_interval_holds_the_rate(t) -> None:
     lo, hi = wilson_interval(k, n)
     assert 0.0 <= lo <= hi <= 1.0
     if n:
-        assert lo - 1e-12 <= k / n <= hi + 1e-12
+        assert lo <= k / n <= hi
         lo99, hi99 = wilson_interval(k, n, z=2.5758293035489)
         assert lo99 <= lo + 1e-12 and hi - 1e-12 <= hi99  # a surer interval is wider
 
@@ -88,3 +89,20 @@ def test_wilson_interval_refuses_bad_input() -> None:
         wilson_interval(3, 2)
     with pytest.raises(ValueError, match="z=-1"):
         wilson_interval(1, 2, z=-1.0)
+
+
+def test_counts_may_be_numpy_integers_but_not_bools_or_floats() -> None:
+    assert fisher_exact(np.int64(38), 40, np.int32(40), np.uint8(40)) == fisher_exact(38, 40, 40, 40)
+    assert wilson_interval(np.int64(3), np.int16(10)) == wilson_interval(3, 10)
+    for bad in (True, np.bool_(True), 38.0, np.float64(38.0)):
+        with pytest.raises(ValueError, match="k1=.* is invalid"):
+            fisher_exact(bad, 40, 40, 40)
+        with pytest.raises(ValueError, match="k episodes=.* is invalid"):
+            wilson_interval(0, bad)
+
+
+@pytest.mark.parametrize("k, n", [(10, 10), (0, 10), (1, 1), (0, 1), (40, 40), (7, 7), (3, 10)])
+def test_the_interval_always_holds_the_observed_rate(k, n) -> None:
+    lo, hi = wilson_interval(k, n)
+    assert lo <= k / n <= hi     # (10, 10): the formula's upper end is 0.9999999999999999 by round-off
+    assert 0.0 <= lo and hi <= 1.0
