@@ -120,3 +120,45 @@ def test_train_command_relative_out_summary_and_no_stale_files(tmp_path, monkeyp
                  "--hybrid-dt", "0.1", "--out", "cmp", "--quiet"]) == 0
     assert Path("cmp/comparison.md").exists()
     assert SB3Policy.load("run/best").train_config == SB3Policy.load("run").train_config  # best/ uses the run's
+
+
+def _copy_model(tmp_path, name="ppo_n5", **changes):
+    """A copy of a committed run directory whose config.json has ``changes`` (None: delete)."""
+    import json
+    import shutil
+
+    run = tmp_path / name
+    shutil.copytree(MODEL.parent / name, run)
+    meta = json.loads((run / "config.json").read_text())
+    meta.update(changes)
+    (run / "config.json").write_text(json.dumps(meta))
+    return run
+
+
+@pytest.mark.parametrize("changes, field", [
+    (dict(env=None), "env=None"), (dict(env=[1, 2]), r"env=\[1, 2\]"), (dict(env={"dt": -1.0}), "env.*dt=-1.0"),
+    (dict(algo="common"), "algo='common'"), (dict(algo=5), "algo=5"), (dict(weights_from=3), "weights_from=3"),
+    (dict(safety_filter=[1]), r"safety_filter=\[1\]"), (dict(estimator={"accel": "fast"}), "estimator=.*accel"),
+])
+def test_a_malformed_config_json_is_a_value_error_naming_the_directory_and_the_field(tmp_path, changes, field):
+    import re
+
+    from enclosing_env.training.sb3 import check_model_dir, load_controller
+
+    run = _copy_model(tmp_path, **changes)
+    for load in (check_model_dir, SB3Policy.load, load_controller):
+        with pytest.raises(ValueError, match=re.escape(repr(str(run))) + f".*{field}"):
+            load(run)
+
+
+def test_check_model_dir_reads_every_committed_run_without_importing_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom enclosing_env.training.sb3 import check_model_dir\n"
+            f"metas = [check_model_dir(d) for d in {[str(p) for p in COMMITTED]!r}]\n"
+            "assert all('env' in m for m in metas)\n"
+            "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules, 'imported'\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1], timeout=120)
+    assert done.returncode == 0, done.stderr

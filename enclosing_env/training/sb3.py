@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.config import EnclosingConfig
+from ..core.config import EnclosingConfig, safe_repr
 from ..reporting import prepare_output_dir, write_rows_csv
 from .task import EVAL_DEFAULTS, LEARNING_CURVE_COLUMNS, best_key, evaluation_config, learning_curve_row
 
@@ -72,31 +72,14 @@ class SB3Policy:
         """Load ``model.zip``, ``vecnormalize.pkl`` and ``config.json`` from a run directory (or its
         ``best/``, whose ``config.json`` is the run's, one level up). A config.json with
         ``"weights_from": DIR`` (relative to it) takes the network and normalisation from DIR: a
-        controller that wraps another run's policy differently. ``ValueError`` if it is not one."""
+        controller that wraps another run's policy differently. ``ValueError`` if it is not one
+        (``check_model_dir``, before SB3 is imported)."""
         import pickle
 
-        from stable_baselines3.common.base_class import BaseAlgorithm
-
-        run_dir = Path(run_dir)
-        what = f"{str(run_dir)!r} is not a trained model (a run directory of `enclosing-env train`)"
-        config_file = run_dir / "config.json"
-        if not config_file.is_file() and (run_dir.parent / "config.json").is_file():
-            config_file = run_dir.parent / "config.json"  # best/ holds the model, the run the config
-        if not config_file.is_file():
-            raise ValueError(f"{what}: it has no config.json")
-        try:
-            meta = json.loads(config_file.read_text())
-            env = meta["env"]
-            algo = _algorithm_class(meta.get("algo", "PPO"))
-            weights = meta.get("weights_from")  # a controller that reuses another run's network
-            if weights is not None:
-                run_dir = (config_file.parent / str(weights)).resolve()
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise ValueError(f"{what}: unreadable config.json ({err})") from None
-        if not (run_dir / model_file).is_file():
-            raise ValueError(f"{what}: {run_dir} has no {model_file}")
-        if not issubclass(algo, BaseAlgorithm):
-            raise ValueError(f"{what}: {algo} is not an SB3 algorithm")
+        meta = check_model_dir(run_dir, model_file)
+        what = _not_a_model(run_dir)
+        run_dir = _weights_dir(Path(run_dir), meta)
+        algo = _algorithm_class(meta.get("algo", "PPO"))
         try:
             model = algo.load(run_dir / model_file, device=device)
             vn = None
@@ -106,7 +89,7 @@ class SB3Policy:
                     vn = pickle.load(fh)
         except Exception as err:  # noqa: BLE001 - a corrupt zip or pickle: the directory is not a model
             raise ValueError(f"{what}: {model_file} cannot be loaded ({type(err).__name__}: {err})") from None
-        cfg = EnclosingConfig.from_dict(env)
+        cfg = EnclosingConfig.from_dict(meta["env"])
         pol = cls.from_model(model, vn, cfg, deterministic)
         pol.vecnormalize = vn  # type: ignore[attr-defined]
         pol.train_config = cfg  # type: ignore[attr-defined]
@@ -125,6 +108,107 @@ class SB3Policy:
         return phys.reshape(obs.shape[:-1] + (2,))
 
 
+#: The algorithms a run's ``"algo"`` may name: stable_baselines3's (its ``__all__``, 2.x), listed
+#: so that a run directory is checked without importing SB3 (and torch).
+SB3_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "DQN", "PPO", "SAC", "TD3")
+#: The wrappers a run's config.json may ask for, outermost last (see ``load_controller``).
+WRAPPER_KEYS: tuple[str, ...] = ("safety_filter", "estimator")
+
+
+def _not_a_model(run_dir: str | Path) -> str:
+    return f"{str(run_dir)!r} is not a trained model (a run directory of `enclosing-env train`)"
+
+
+def _config_file(run_dir: Path) -> Path:
+    """The run's config.json: the directory's own, or its parent's for ``best/`` (which holds the
+    model, the run the config)."""
+    own = run_dir / "config.json"
+    if not own.is_file() and (run_dir.parent / "config.json").is_file():
+        return run_dir.parent / "config.json"
+    return own
+
+
+def _weights_dir(run_dir: Path, meta: dict[str, Any]) -> Path:
+    """Where the network is: ``run_dir``, or ``"weights_from"`` relative to the config.json."""
+    weights = meta.get("weights_from")  # a controller that reuses another run's network
+    return run_dir if weights is None else (_config_file(run_dir).parent / weights).resolve()
+
+
+def check_model_dir(run_dir: str | Path, model_file: str = "model.zip") -> dict[str, Any]:
+    """The config.json of a trained-model directory, checked without importing SB3 or torch: a
+    JSON object whose ``"env"`` is a valid ``EnclosingConfig`` record, ``"algo"`` (default PPO)
+    one of ``SB3_ALGORITHMS``, ``"weights_from"`` (optional) a directory name, the wrappers'
+    parameters (``WRAPPER_KEYS``) objects they accept, and ``model_file`` present where the
+    network is. ``ValueError`` naming the directory and the offending field otherwise; the model
+    file itself is only read by ``SB3Policy.load``."""
+    what = _not_a_model(run_dir)
+    config_file = _config_file(Path(run_dir))
+    if not config_file.is_file():
+        raise ValueError(f"{what}: it has no config.json")
+    try:
+        meta = json.loads(config_file.read_text())
+    except (OSError, ValueError) as err:  # unreadable, not UTF-8, not JSON
+        raise ValueError(f"{what}: unreadable config.json ({err})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{what}: config.json holds {type(meta).__name__}, expected an object")
+    if "env" not in meta:
+        raise ValueError(f"{what}: config.json has no \"env\" (the environment configuration)")
+    env = meta["env"]
+    if not isinstance(env, dict):
+        raise ValueError(f"{what}: config.json has env={safe_repr(env)}, expected an object of EnclosingConfig "
+                         "fields")
+    try:
+        cfg = EnclosingConfig.from_dict(env)
+    except ValueError as err:
+        raise ValueError(f"{what}: config.json has an invalid env ({err})") from None
+    algo = meta.get("algo", "PPO")
+    if not isinstance(algo, str) or algo not in SB3_ALGORITHMS:
+        raise ValueError(f"{what}: config.json has algo={safe_repr(algo)}, expected one of {SB3_ALGORITHMS}")
+    weights = meta.get("weights_from")
+    if weights is not None and (not isinstance(weights, str) or not weights):
+        raise ValueError(f"{what}: config.json has weights_from={safe_repr(weights)}, expected a directory name")
+    model_dir = _weights_dir(Path(run_dir), meta)
+    if not (model_dir / model_file).is_file():
+        raise ValueError(f"{what}: {model_dir} has no {model_file}")
+    _wrapped(_Unloaded(cfg), meta, str(run_dir))  # the wrappers' parameters, on a stand-in network
+    return meta
+
+
+class _Unloaded:
+    """A stand-in for the network while the wrappers' parameters are checked (never asked to act)."""
+
+    def __init__(self, config: EnclosingConfig) -> None:
+        self.train_config = config
+
+    def act(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - check_model_dir never acts
+        raise RuntimeError("the network is not loaded")
+
+
+def _wrapped(ctrl: Any, meta: dict[str, Any], run_dir: str) -> Any:
+    """``ctrl`` behind the wrappers ``meta`` asks for (``WRAPPER_KEYS``, innermost first), each with
+    ``train_config`` and ``run_meta``. ``ValueError`` naming the directory for bad parameters."""
+    from ..policies.estimator import Estimator
+    from ..policies.safety_filter import SafetyFilter
+
+    builders = {"safety_filter": lambda inner, p: SafetyFilter(inner, inner.train_config, **p),
+                "estimator": lambda inner, p: Estimator(inner, inner.train_config, **p)}
+    for key in WRAPPER_KEYS:
+        params = meta.get(key)
+        if params is None:
+            continue
+        if not isinstance(params, dict):
+            raise ValueError(f"{run_dir!r}: {key}={params!r} in config.json must be an object of "
+                             "its parameters")
+        try:
+            wrapped = builders[key](ctrl, params)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{run_dir!r}: {key}={params!r} in config.json is invalid ({err})") from None
+        wrapped.train_config = wrapped.config  # type: ignore[attr-defined]
+        wrapped.run_meta = meta  # type: ignore[attr-defined]
+        ctrl = wrapped
+    return ctrl
+
+
 def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
     """The controller a run directory describes: its ``SB3Policy``, wrapped in the safety filter
     (``policies.safety_filter.SafetyFilter``) when its config.json has a ``"safety_filter"``
@@ -132,29 +216,10 @@ def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
     (``policies.estimator.Estimator``, outermost) when it has an ``"estimator"`` object (the
     estimator's parameters). Either way the result has ``train_config`` (the configuration to
     evaluate it in: the filter's adds the nearest-robot group) and ``run_meta``. ``ValueError`` if
-    it is not a trained model or the parameters are bad."""
-    from ..policies.estimator import Estimator
-    from ..policies.safety_filter import SafetyFilter
-
+    it is not a trained model or the parameters are bad (``check_model_dir``: all of it is checked
+    before SB3 is imported)."""
     pol = SB3Policy.load(run_dir, deterministic=deterministic)
-    meta = pol.run_meta  # type: ignore[attr-defined]
-    ctrl: Any = pol
-    for key, build in (("safety_filter", lambda inner, p: SafetyFilter(inner, inner.train_config, **p)),
-                       ("estimator", lambda inner, p: Estimator(inner, inner.train_config, **p))):
-        params = meta.get(key)
-        if params is None:
-            continue
-        if not isinstance(params, dict):
-            raise ValueError(f"{str(run_dir)!r}: {key}={params!r} in config.json must be an object of "
-                             "its parameters")
-        try:
-            wrapped = build(ctrl, params)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{str(run_dir)!r}: {key}={params!r} in config.json is invalid ({err})") from None
-        wrapped.train_config = wrapped.config  # type: ignore[attr-defined]
-        wrapped.run_meta = meta  # type: ignore[attr-defined]
-        ctrl = wrapped
-    return ctrl
+    return _wrapped(pol, pol.run_meta, str(run_dir))  # type: ignore[attr-defined]
 
 
 def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> None:
@@ -175,12 +240,11 @@ def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> Non
 
 
 def _algorithm_class(name: str) -> Any:
+    if not isinstance(name, str) or name not in SB3_ALGORITHMS:  # "common" is a module of SB3, not an algorithm
+        raise ValueError(f"algo={name!r} is not an SB3 algorithm (one of {', '.join(SB3_ALGORITHMS)})")
     import stable_baselines3 as sb3
 
-    try:
-        return getattr(sb3, name)
-    except AttributeError:
-        raise ValueError(f"algo={name!r} is not an SB3 algorithm (e.g. PPO, SAC, TD3, A2C)") from None
+    return getattr(sb3, name)
 
 
 # ---------------------------------------------------------------------- callbacks
