@@ -132,6 +132,7 @@ class EnclosingConfig:
         physics_dt: the physics step h (s); dt must be a whole multiple of it. None: dt when
             dt <= 0.01, else the largest h <= 0.01 that divides dt. Target motion, failures and
             every safety metric are resolved at h; robots move on exact arcs whatever h.
+            dt / h is at most ``MAX_SUBSTEPS`` (the step's physics trace must fit in memory).
         target_motion: ``TargetMotion`` (or a dict of its fields): static (default), constant,
             random_walk, circle, evasive.
         sensor_noise: ``SensorNoise``: σ of the noise on distances, bearings and ψ±; dropout.

@@ -26,7 +26,7 @@ from ..validation import check_int, real_in, real_range
 class ActuatorNoise:
     """Relative σ of the noise on v and ω, the delay m (control steps), and optional ranges
     (low, high) from which each robot's v̄_i and ω̄_i are drawn per episode (within the config's
-    v_max and omega_max, checked by ``EnclosingConfig``)."""
+    v_max and omega_max, and a delay below the episode's n_steps: checked by ``EnclosingConfig``)."""
 
     v: float = 0.0
     omega: float = 0.0

@@ -28,8 +28,9 @@ FAILURE_MODES = ("none", "vanish", "stall")
 class Failures:
     """``mode``: "none", "vanish" or "stall"; ``count``: robots that fail (>= 1 unless "none",
     fewer than n, checked by ``EnclosingConfig``); ``time``: the failure time (s), a number or a
-    range (low, high) drawn uniformly per episode; ``robots``: which robots fail (indices), or
-    None to draw them per episode; ``detect``: whether the others know a stalled robot failed."""
+    range (low, high) drawn uniformly per episode (within the episode: checked by
+    ``EnclosingConfig``); ``robots``: which robots fail (a sequence of indices), or None to draw
+    them per episode; ``detect``: whether the others know a stalled robot failed."""
 
     mode: str = "none"
     count: int = 1
