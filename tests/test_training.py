@@ -72,6 +72,16 @@ def test_committed_model_loads_and_acts():
     assert len(ev) == 2 and np.isfinite(ev.columns["final_spacing_error"]).all()
 
 
+@pytest.mark.skipif(not (MODEL / "model.zip").exists(), reason="no committed model yet")
+def test_a_learned_policy_refuses_observations_that_are_not_real_numbers():
+    pol = SB3Policy.load(MODEL)
+    obs = np.zeros((2, pol.model.observation_space.shape[0]), np.float32)
+    assert pol.act(obs).shape == (2, 2)
+    for bad, dtype in ((obs.astype(str), "<U"), (obs.astype(np.complex64), "complex64"), (obs > 0, "bool")):
+        with pytest.raises(ValueError, match=f"observation.*dtype {dtype}"):
+            pol.act(bad)
+
+
 COMMITTED = sorted(p.parent for p in (MODEL.parent).glob("*/config.json"))  # a controller may reuse weights
 #: Every world-model condition preset (``paper`` is a start, not a world).
 CONDITION_PRESETS = ("default", "noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..core.config import EnclosingConfig, safe_repr
+from ..policies.base import real_observation
 from ..reporting import prepare_output_dir, write_rows_csv
 from .task import EVAL_DEFAULTS, LEARNING_CURVE_COLUMNS, best_key, evaluation_config, learning_curve_row
 
@@ -101,7 +102,7 @@ class SB3Policy:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs)
+        obs = real_observation(obs, self.obs_mean.shape[0], "observation (the model's training layout)")
         flat = obs.reshape(-1, obs.shape[-1])
         a, _ = self.model.predict(self.normalize(flat), deterministic=self.deterministic)
         phys = np.clip(np.asarray(a, np.float64), -1.0, 1.0) * self.action_scale
