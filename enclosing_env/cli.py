@@ -69,6 +69,7 @@ def _one_line_warning(command: str):  # noqa: ANN202 - the signature of warnings
 def main(argv: Sequence[str] | None = None) -> int:
     parser, mods = build_parser()
     args, extra = parser.parse_known_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for commands that record their command line
     if extra:  # named after the subcommand, like its other usage errors
         return error(args.command, f"unrecognized arguments: {' '.join(extra)} (see {PROG} {args.command} --help)")
     try:

@@ -8,6 +8,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from enclosing_env.cli import main  # noqa: E402
+from enclosing_env.core.observation import layout_for  # noqa: E402
 from enclosing_env.evaluation import evaluate  # noqa: E402
 from enclosing_env.training.sb3 import SB3Policy, train  # noqa: E402
 from enclosing_env.training.task import evaluation_config, training_config  # noqa: E402
@@ -83,32 +84,26 @@ def test_a_learned_policy_refuses_observations_that_are_not_real_numbers():
 
 
 COMMITTED = sorted(p.parent for p in (MODEL.parent).glob("*/config.json"))  # a controller may reuse weights
-#: Every world-model condition preset (``paper`` is a start, not a world).
-CONDITION_PRESETS = ("default", "noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")
-
-
 @pytest.mark.parametrize("model_dir", COMMITTED, ids=lambda p: p.name)
-def test_committed_models_load_and_act_under_every_condition(model_dir):
-    from enclosing_env.core.config import PRESETS
-    from enclosing_env.core.observation import layout_for
-    from enclosing_env.leaderboard import condition_config
-    from enclosing_env.robustness import Condition
-    from enclosing_env.training.sb3 import load_controller
+def test_committed_models_load_and_act_under_every_task(model_dir):
+    """Every committed model, as a benchmark entry with its own components, builds and acts on
+    every task of the protocol (3 s of each: loading and acting, not the figures)."""
+    from enclosing_env.experiments.protocol import TASKS
+    from enclosing_env.training.entries import resolve
 
-    pol = load_controller(model_dir)
-    base = evaluation_config(pol.train_config, init="in_range", max_time=3.0)
-    world = ("target_motion", "sensor_noise", "actuator_noise", "failures")
-    for name in CONDITION_PRESETS:
-        ov = {k: v for k, v in PRESETS[name].items() if k in world}
-        if "failures" in ov:
-            ov["failures"] = {**ov["failures"], "time": (1.0, 1.5)}  # inside the 3 s episode
-        cfg = condition_config(base, base.n_agents, Condition(name, name, 0.0, ov))
-        cfg = cfg.replace(obs_extras=pol.train_config.obs_extras)  # the model reads its own groups
+    _, training, runs = resolve(str(model_dir))
+    assert training["seeds"] and all(r.seed in training["seeds"] for r in runs)
+    for task in TASKS:
+        pol, cfg = runs[0].build(task)
+        short = {"max_time": 3.0}
+        if cfg.failures.mode != "none":
+            short["failures"] = {"mode": cfg.failures.mode, "count": 1, "time": (1.0, 1.5), "detect": cfg.failures.detect}
+        cfg = cfg.replace(**short)
         ev = evaluate(pol, cfg, episodes=2, seed=0, batch_size=2)
-        assert len(ev) == 2, name
-        assert np.isfinite(ev.columns["min_distance"]).all(), name
+        assert len(ev) == 2, task.name
+        assert np.isfinite(ev.columns["min_distance"]).all(), task.name
         acts = pol.act(np.zeros((3, 2, layout_for(cfg).dim), np.float32))
-        assert acts.shape == (3, 2, 2) and np.isfinite(acts).all(), name
+        assert acts.shape == (3, 2, 2) and np.isfinite(acts).all(), task.name
 
 
 def test_train_command_relative_out_summary_and_no_stale_files(tmp_path, monkeypatch, capsys):

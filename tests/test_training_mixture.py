@@ -24,9 +24,10 @@ from enclosing_env.training.task import training_config  # noqa: E402
 TINY = dict(max_time=3.0, n_agents=3)
 
 
-def test_every_condition_preset_is_a_training_condition():
-    for name in ("noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic"):
+def test_every_condition_preset_but_realistic_is_a_training_condition():
+    for name in ("noisy", "dropout", "moving", "actuators", "failures", "stall"):
         assert TRAIN_CONDITIONS[name] == dict(PRESETS[name])
+    assert "realistic" not in TRAIN_CONDITIONS  # its delay is test-only (experiments.protocol)
     for mix in MIXTURES.values():
         assert set(mix) <= set(TRAIN_CONDITIONS)
 

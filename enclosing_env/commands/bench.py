@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -54,8 +53,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     opt.add_quiet(p)
 
 
-def _command(argv: list[str] | None = None) -> str:
-    return "enclosing-env " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+def _command(argv: list[str]) -> str:
+    return "enclosing-env " + " ".join(shlex.quote(a) for a in argv)
 
 
 def _print_tasks(split: str) -> None:
@@ -117,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     doc = evaluate_entry(args.entry, args.split, args.wrap, args.wrap_params, names, episodes, args.seeds,
-                         args.workers, args.address, _command(), log)
+                         args.workers, args.address, _command(args.argv), log)
     out = prepare_output_dir(out)
     path = results.write(doc, out / _file_name(doc["entry"]["name"], args.split))
     a = doc["aggregate"]["iqm_safe_success_all"]
@@ -163,6 +162,6 @@ def _leaderboard(args: argparse.Namespace, names: list[str] | None, episodes: in
             log(f"{doc['entry']['name']}: IQM safe success {100 * a['value']:.0f} % "
                 f"({time.perf_counter() - t1:.0f} s)")
     wall = time.perf_counter() - t0
-    note = (f"Computed by `{_command()}` in {wall / 60:.1f} min ({args.workers} worker(s)"
+    note = (f"Computed by `{_command(args.argv)}` in {wall / 60:.1f} min ({args.workers} worker(s)"
             + (f", Ray at {args.address}" if args.address else "") + ").")
     return _merge(files, str(out), note)

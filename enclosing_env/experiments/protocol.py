@@ -86,6 +86,9 @@ class Task:
     episodes: int = 40
     final_window: float = 5.0
 
+    def __hash__(self) -> int:  # names are unique in a suite; ``world`` is a dict
+        return hash(self.name)
+
     def fields(self) -> dict[str, Any]:
         """The ``EnclosingConfig`` fields of the task's world (``BASE`` with the task's own)."""
         return {**BASE, "n_agents": self.n_agents, **{k: _plain(v) for k, v in self.world.items()}}

@@ -147,10 +147,9 @@ class CeccarelliWidePolicy(CeccarelliPolicy):
     """The ``ceccarelli_wide`` variant (module docstring): d_0 = the formation's chord
     2R·sin(π/n), d_l = 4R/3; every other parameter as published."""
 
-    def __init__(self, config: EnclosingConfig, **kwargs: float) -> None:
-        n = max(int(config.n_agents), 2)
-        params = {"d0": 2.0 * config.R * math.sin(math.pi / n), "d_l": 4.0 * config.R / 3.0, **kwargs}
-        super().__init__(config, **params)
+    def __init__(self, config: EnclosingConfig, *, d0: float | None = None, d_l: float | None = None) -> None:
+        chord = 2.0 * config.R * math.sin(math.pi / max(int(config.n_agents), 2))
+        super().__init__(config, d0=chord if d0 is None else d0, d_l=4.0 * config.R / 3.0 if d_l is None else d_l)
 
 
 __all__ = ["CeccarelliPolicy", "CeccarelliWidePolicy", "log_gain"]

@@ -2,7 +2,8 @@
 
 A *condition* is a named set of world-model overrides (``TRAIN_CONDITIONS``): the condition
 presets of ``core.config.PRESETS`` (``noisy``, ``dropout``, ``moving``, ``actuators``,
-``failures``, ``stall``, ``realistic``), the ideal world, and a few harder variants
+``failures``, ``stall``; not ``realistic``, whose actuation delay only the benchmark's test split
+has), the ideal world, and a few harder variants
 (``noisy_strong`` σ = 0.03, ``noisy_wide`` σ = 0.1, ``moving_walk`` / ``moving_circle`` at
 0.3 m/s, ``stall_detect``). A *mixture* is a list of them: ``parse_conditions("noisy,moving")``,
 or a named one (``MIXTURES``, e.g. ``"world"``).
@@ -32,7 +33,9 @@ from ..core.config import OBS_EXTRAS, PRESETS, EnclosingConfig
 from ..core.sim import check_actions
 from ..vector import EnclosingVecEnv
 
-_PRESET_CONDITIONS = ("noisy", "dropout", "moving", "actuators", "failures", "stall", "realistic")
+# ``realistic`` is no training condition: its actuation delay is a test-only family of the
+# benchmark (experiments.protocol), and no training mixture may contain one.
+_PRESET_CONDITIONS = ("noisy", "dropout", "moving", "actuators", "failures", "stall")
 
 #: Named conditions: world-model overrides of a base configuration.
 TRAIN_CONDITIONS: dict[str, dict[str, Any]] = {
