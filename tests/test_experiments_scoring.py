@@ -102,7 +102,8 @@ def test_probability_of_improvement_known_answers():
 
 
 def test_restricted_mean_counts_failures_at_the_horizon():
-    assert restricted_mean_time(np.array([10.0, np.nan, 30.0, 200.0]), 120.0) == pytest.approx((10 + 120 + 30 + 120) / 4)
+    t = np.array([10.0, np.nan, 30.0, 200.0])
+    assert restricted_mean_time(t, 120.0) == pytest.approx((10 + 120 + 30 + 120) / 4)
     assert math.isnan(restricted_mean_time(np.array([]), 120.0))
 
 

@@ -97,7 +97,8 @@ def test_committed_models_load_and_act_under_every_task(model_dir):
         pol, cfg = runs[0].build(task)
         short = {"max_time": 3.0}
         if cfg.failures.mode != "none":
-            short["failures"] = {"mode": cfg.failures.mode, "count": 1, "time": (1.0, 1.5), "detect": cfg.failures.detect}
+            f = cfg.failures
+            short["failures"] = {"mode": f.mode, "count": 1, "time": (1.0, 1.5), "detect": f.detect}
         cfg = cfg.replace(**short)
         ev = evaluate(pol, cfg, episodes=2, seed=0, batch_size=2)
         assert len(ev) == 2, task.name
