@@ -135,3 +135,13 @@ def test_a_task_config_keeps_the_entrys_observation_and_action_fields():
     assert cfg.obs_mode == base.obs_mode and cfg.obs_extras == ("rates",) and cfg.n_agents == 12
     assert cfg.dt == 0.1 and cfg.init == "in_range" and cfg.max_time == 120.0
     assert Task("x", "ideal", world={"dt": 0.05}).config().dt == 0.05
+
+
+def test_docs_protocol_shows_the_suite_as_the_command_prints_it(capsys):
+    from enclosing_env.cli import main
+
+    assert main(["bench", "--list"]) == 0
+    table = capsys.readouterr().out.split("\n", 1)[1].strip()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
+    shown = text.split("<!-- task-table -->")[1].split("<!-- /task-table -->")[0].strip()
+    assert shown == table, "docs/protocol.md's task table is stale: paste `enclosing-env bench --list`"
