@@ -164,7 +164,11 @@ def experiment(algorithm: str = "mappo", task_config: dict[str, Any] | None = No
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
     cfg.max_n_frames = int(frames)
     cfg.on_policy_n_envs_per_worker = int(n_envs)
-    cfg.on_policy_collected_frames_per_batch = int(frames_per_batch or n_envs * steps)
+    cfg.on_policy_collected_frames_per_batch = batch = int(frames_per_batch or n_envs * steps)
+    if checkpoint_interval < 0 or checkpoint_interval % batch:  # BenchMARL's own check comes after out/ exists
+        raise ValueError(f"checkpoint_interval={checkpoint_interval!r} is invalid: must be 0 (only at the end) or a "
+                         f"multiple of the frames per batch, {batch} (frames_per_batch, by default n_envs x "
+                         f"{steps} episode steps)")
     cfg.on_policy_n_minibatch_iters = int(minibatch_iters)
     cfg.on_policy_minibatch_size = int(min(minibatch_size, cfg.on_policy_collected_frames_per_batch))
     cfg.lr = float(lr)
@@ -240,8 +244,26 @@ def _assignments(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _nonneg_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line, as ``enclosing-env``'s (the usage is in ``--help``)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m enclosing_env.benchmarl",
+    ap = _Parser(prog="python -m enclosing_env.benchmarl",
                                  description="BenchMARL MAPPO / IPPO on the enclosing task (native TorchRL env)")
     ap.add_argument("--algorithm", choices=("mappo", "ippo"), default="mappo")
     ap.add_argument("--frames", type=int, default=1_000_000, help="environment frames (env steps × B)")
@@ -255,7 +277,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reward-scale", type=float, default=0.1, help="rewards × this for the learner")
     ap.add_argument("--minibatch-iters", type=int, default=4, help="PPO epochs per collected batch")
     ap.add_argument("--minibatch-size", type=int, default=1024, help="PPO minibatch (frames)")
-    ap.add_argument("--checkpoint-every", type=int, default=0, help="frames between checkpoints (0: at the end)")
+    ap.add_argument("--checkpoint-every", type=_nonneg_int, default=0,
+                    help="frames between checkpoints, a multiple of the frames per batch (0: at the end)")
     ap.add_argument("--eval-episodes", type=int, default=0,
                     help="after training, evaluate on this many held-out test starts (seed 0) and print it")
     ap.add_argument("--algo-set", action="append", default=[], metavar="KEY=VALUE",
@@ -266,10 +289,13 @@ def main(argv: list[str] | None = None) -> None:
     fields: dict[str, Any] = dict(RL_TASK) if args.task == "rl" else {}
     fields["reward_scale"] = args.reward_scale
     fields.update(_assignments(args.set))
-    exp = experiment(args.algorithm, fields, frames=args.frames, n_envs=args.n_envs,
-                     frames_per_batch=args.frames_per_batch, seed=args.seed, out=args.out, lr=args.lr,
-                     checkpoint_interval=args.checkpoint_every, minibatch_iters=args.minibatch_iters,
-                     minibatch_size=args.minibatch_size, algorithm_overrides=_assignments(args.algo_set))
+    try:  # a bad value is one line, as argparse's own errors, before anything is written
+        exp = experiment(args.algorithm, fields, frames=args.frames, n_envs=args.n_envs,
+                         frames_per_batch=args.frames_per_batch, seed=args.seed, out=args.out, lr=args.lr,
+                         checkpoint_interval=args.checkpoint_every, minibatch_iters=args.minibatch_iters,
+                         minibatch_size=args.minibatch_size, algorithm_overrides=_assignments(args.algo_set))
+    except ValueError as err:
+        ap.exit(2, f"{ap.prog}: error: {err}\n")
     exp.run()
     if args.eval_episodes:
         summary = evaluate_experiment(exp, args.eval_episodes)

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import shutil
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -61,11 +62,25 @@ def prepare_output_dir(path: str | Path, owned: Iterable[str] = (), *, name: str
 
 
 def check_output_file(path: str | Path, *, name: str = "--out") -> Path:
-    """Check that a single output file can be written (its folder is created)."""
+    """Check, creating nothing, that a single output file can be written: it is not a directory,
+    the nearest of its folders that exists is a folder, and a file can be made there (tried with
+    a nameless temporary file: ``os.access`` says yes to root on a read-only or virtual file
+    system). The writer creates the missing folders. ``ValueError`` naming ``name`` and the path."""
     p = Path(path)
     if p.is_dir():
         raise ValueError(f"{name} {str(p)!r} is a directory, not a file")
-    prepare_output_dir(p.parent, name=f"{name} {str(p)!r}: folder")
+    folder = p.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    where = f"{name} {str(p)!r}: folder {str(folder)!r}"
+    if not folder.is_dir():
+        raise ValueError(f"{where} is an existing file, not a directory")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{name} {str(p)!r} is not writable")
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as err:
+        raise ValueError(f"{where} is not writable ({err.strerror or err})") from None
     return p
 
 

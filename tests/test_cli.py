@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -48,7 +50,16 @@ def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], match: str) -> N
     (["evaluate", "--config", "missing.json"], "--config 'missing.json' cannot be read"),
     (["render", "--out", "x.avi"], "must end in .gif or .mp4"),
     (["paper", "--n-agents", "4"], "n_agents=4 conflicts with init='paper'"),
-    (["train", "--algo", "Nope", "--timesteps", "10"], "algo='Nope' is not an SB3 algorithm"),
+    (["train", "--algo", "Nope", "--timesteps", "10"], "argument --algo: invalid choice: 'Nope'"),
+    (["train", "--algo", "common", "--timesteps", "10"], "argument --algo: invalid choice: 'common'"),
+    (["train", "--algo-kwargs", '{"warp": 1}', "--timesteps", "10"], "PPO takes no argument 'warp'"),
+    (["train", "--algo", "SAC", "--algo-kwargs", '{"n_epochs": 1}', "--timesteps", "10"],
+     "SAC takes no argument 'n_epochs'"),
+    (["train", "--algo-kwargs", '{"seed": 1}', "--timesteps", "10"], "train sets 'seed' itself"),
+    (["leaderboard", "--quick", "--kind", "warp"], "target_motion.kind='warp' is invalid"),
+    (["leaderboard", "--quick", "--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
+    (["evaluate", "--near-distance", "-1"], "argument --near-distance: must be a finite number >= 0, got -1"),
+    (["evaluate", "--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
     (["train", "--backend", "rllib", "--algo", "SAC"], "only PPO"),
     (["study", "--sweep-dt", "0"], "--sweep-dt: must be a finite number > 0"),
 ])
@@ -164,3 +175,88 @@ def test_warnings_are_one_line_and_the_gain_warning_comes_once(tmp_path, capsys)
     assert err == ["enclosing-env evaluate: warning: HybridPolicy gains violate the paper's admissibility constraints "
                    "(docs/model.md; |v| <= v_max, |omega| <= omega_max not guaranteed): 0 < k1 <= delta*v_max/R: "
                    "0.4 > 0.39933"]
+
+
+MODEL = ROOT / "baselines" / "models" / "ppo_n5"
+
+
+def _model_dir(path: Path, **changes: object) -> Path:
+    """A copy of the committed model whose config.json has ``changes``."""
+    path.mkdir()
+    for name in ("model.zip", "vecnormalize.pkl"):
+        (path / name).write_bytes((MODEL / name).read_bytes())
+    meta = json.loads((MODEL / "config.json").read_text())
+    (path / "config.json").write_text(json.dumps({**meta, **changes}))
+    return path
+
+
+@pytest.mark.parametrize("command", [["compare"], ["robustness", "--policy", "zero"],
+                                     ["leaderboard", "--quick", "--policy", "zero"]])
+@pytest.mark.parametrize(("change", "match"), [
+    ({"env": None}, 'got None'), ({"env": [1, 2]}, 'got [1, 2]'), ({"algo": "common"}, "is 'common', not one of"),
+])
+def test_a_model_with_a_malformed_config_is_refused_naming_it(command, change, match, capsys, tmp_path) -> None:
+    model = _model_dir(tmp_path / "m", **change)
+    assert main([*command, "--model", str(model), "--out", str(tmp_path / "o")]) == 2
+    line = _error_line(capsys, command[0])
+    assert f"--model {str(model)!r} is not a trained model" in line and match in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_bad_model_directory_is_refused_before_the_learner_is_imported(tmp_path) -> None:
+    # a fresh interpreter: whether torch and SB3 were imported says whether the check came first
+    (tmp_path / "no_config").mkdir()
+    (tmp_path / "no_model").mkdir()
+    (tmp_path / "no_model" / "config.json").write_text(json.dumps({"env": {}, "algo": "PPO"}))
+    cases = [[cmd, *extra, "--model", str(tmp_path / d), "--out", str(tmp_path / "o")]
+             for cmd, extra in (("compare", []), ("robustness", ["--policy", "zero"]),
+                                ("leaderboard", ["--quick", "--policy", "zero"]))
+             for d in ("missing", "no_config", "no_model")]
+    script = ("import json, sys\nfrom enclosing_env.cli import main\n"
+              f"rcs = [main(a) for a in {cases!r}]\n"
+              "print(json.dumps([rcs, [m for m in ('torch', 'stable_baselines3') if m in sys.modules]]))")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.splitlines()[-1]) == [[2] * len(cases), []]
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == len(cases) and all("is not a trained model" in x for x in lines), res.stderr
+    assert [x.split(": ")[-1] for x in lines[:3]] == ["no such directory", "it has no config.json",
+                                                       f"{tmp_path / 'no_model'} has no model.zip"]
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unreachable_ray_cluster_fails_at_once(tmp_path) -> None:
+    # a fresh interpreter with a timeout: Ray itself waits a minute or more for this address
+    # (RAY_AUTH_MODE=disabled: otherwise this Ray refuses early for want of an auth token)
+    env = {**os.environ, "RAY_AUTH_MODE": "disabled"}
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "enclosing_env", "leaderboard", "--quick", "--policy", "zero",
+                          "--address", "127.0.0.1:1", "--out", str(tmp_path / "o"), "--quiet"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=60, env=env)
+    assert time.perf_counter() - t0 < 30
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == [
+        "enclosing-env leaderboard: error: address='127.0.0.1:1': no Ray cluster answers at 127.0.0.1:1 "
+        "(Connection refused)"]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("address", "match"), [("127.0.0.1:1", "no Ray cluster answers at 127.0.0.1:1"),
+                                                ("ray://127.0.0.1:1", "no Ray cluster answers at 127.0.0.1:1"),
+                                                ("nope", "is invalid: give HOST:PORT"),
+                                                ("127.0.0.1:70000", "is invalid: give HOST:PORT")])
+def test_ray_addresses_are_checked_before_anything_is_written(address, match, capsys, tmp_path) -> None:
+    _fails(["leaderboard", "--quick", "--policy", "zero", "--address", address, "--out", str(tmp_path / "o")],
+           capsys, match)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc, where no file can be made")
+def test_render_refuses_a_still_it_cannot_write_before_simulating(capsys, tmp_path) -> None:
+    gif = tmp_path / "a.gif"
+    _fails(["render", *TINY, "--out", str(gif), "--still", "/proc/still.png", "--quiet"], capsys,
+           "--still '/proc/still.png': folder '/proc' is not writable")
+    _fails(["render", *TINY, "--out", str(gif), "--still", str(tmp_path / "still.txt"), "--quiet"], capsys,
+           "an image's name must end in one of")
+    _fails(["render", *TINY, "--out", str(tmp_path / "new" / "a.gif"), "--still", "/proc/still.png", "--quiet"],
+           capsys, "folder '/proc' is not writable")
+    assert list(tmp_path.iterdir()) == []  # neither the animation nor --out's new folder

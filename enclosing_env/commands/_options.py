@@ -244,7 +244,7 @@ def add_out(parser: argparse.ArgumentParser, default: str, what: str = "output d
 
 
 def add_near_distance(parser: argparse.ArgumentParser, default: float = 0.1) -> None:
-    parser.add_argument("--near-distance", type=float, default=default,
+    parser.add_argument("--near-distance", type=nonneg_float, default=default,
                         help="pairs of robots closer than this (m) count as a near collision")
 
 
@@ -277,9 +277,60 @@ def positive_float(text: str) -> float:
     return value
 
 
+def nonneg_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number: {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def json_object(text: str) -> dict[str, Any]:
     """argparse type: a JSON object."""
     value = _json_value(text)
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
     return value
+
+
+# ---------------------------------------------------------------------- trained models
+#: The SB3 algorithms that act in a continuous action box (stable_baselines3's own; DQN is discrete
+#: only), by the names ``--algo`` and a run's config.json use. Here, torch-free, so that a command
+#: can refuse a name or a model directory before the learner is imported (seconds).
+SB3_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")
+
+
+def check_model_dir(path: str, name: str = "--model") -> None:
+    """Refuse a directory that cannot be a trained model, before torch and SB3 are imported:
+    it must hold a config.json (its own, or for ``best/`` the run's, one level up) whose ``env``
+    is an object and whose ``algo`` (default PPO) is one of ``SB3_ALGORITHMS``, and the model
+    file (in the directory ``weights_from`` names, if any), as ``training.sb3.SB3Policy.load``
+    reads them. ``ValueError`` naming the directory."""
+    run_dir = Path(path)
+    what = f"{name} {path!r} is not a trained model (a run directory of `enclosing-env train`)"
+    if not run_dir.is_dir():
+        raise ValueError(f"{what}: no such directory")
+    config_file = run_dir / "config.json"
+    if not config_file.is_file() and (run_dir.parent / "config.json").is_file():
+        config_file = run_dir.parent / "config.json"  # best/ holds the model, the run the config
+    if not config_file.is_file():
+        raise ValueError(f"{what}: it has no config.json")
+    try:
+        meta = json.loads(config_file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{what}: unreadable {config_file} ({err})") from None
+    if not isinstance(meta, Mapping):
+        raise ValueError(f"{what}: {config_file} is not a JSON object")
+    if not isinstance(meta.get("env"), Mapping):
+        raise ValueError(f"{what}: \"env\" in {config_file} must be an object of configuration fields, "
+                         f"got {meta.get('env')!r}")
+    algo = meta.get("algo", "PPO")
+    if algo not in SB3_ALGORITHMS:
+        raise ValueError(f"{what}: \"algo\" in {config_file} is {algo!r}, not one of {', '.join(SB3_ALGORITHMS)}")
+    weights = meta.get("weights_from")
+    model_dir = run_dir if weights is None else config_file.parent / str(weights)
+    if not (model_dir / "model.zip").is_file():
+        raise ValueError(f"{what}: {model_dir} has no model.zip")

@@ -19,7 +19,9 @@ from ._options import (
     add_near_distance,
     add_out,
     add_quiet,
+    check_model_dir,
     config_from_options,
+    nonneg_int,
     positive_float,
     positive_int,
 )
@@ -54,7 +56,7 @@ TABLE: tuple[tuple[str, str, str], ...] = (
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="baselines/models/ppo_n5", help="run directory of a trained SB3 policy")
     p.add_argument("--episodes", type=positive_int, default=200, help="episodes per table row")
-    p.add_argument("--seed", type=int, default=7,
+    p.add_argument("--seed", type=nonneg_int, default=7,
                    help="root seed of the test starts (test split: never a training or validation stream; a model "
                         "trained before the splits refuses its own training and evaluation seeds)")
     p.add_argument("--hybrid-dt", type=positive_float, default=0.01, help="the hybrid law's native control period")
@@ -146,6 +148,7 @@ def side_by_side(learned: Any, base: Any, seed: int, path: Path) -> dict[str, fl
 
 
 def run(args: argparse.Namespace) -> int:
+    check_model_dir(args.model)  # before the learner (torch, SB3) is imported: a bad directory fails at once
     from ..render.stats import plot_learning_curves, plot_spacing_bands
     from ..reporting import prepare_output_dir, write_json
     from ..training.sb3 import check_held_out, load_controller

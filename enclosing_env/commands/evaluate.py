@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import argparse
 
-from ._options import add_config_options, add_near_distance, add_out, add_quiet, config_from_options, positive_int
+from ._options import (
+    add_config_options,
+    add_near_distance,
+    add_out,
+    add_quiet,
+    config_from_options,
+    nonneg_int,
+    positive_int,
+)
 
 HELP = "evaluate a policy (hybrid, random, zero or module:callable) over many episodes"
 
@@ -20,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="hybrid",
                         help="hybrid | random | zero | module:callable (callable(config) -> policy)")
     parser.add_argument("--episodes", type=positive_int, default=200, help="number of episodes")
-    parser.add_argument("--seed", type=int, default=0, help="root seed of the starts")
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="root seed of the starts")
     parser.add_argument("--batch-size", type=positive_int, default=1000, help="episodes simulated at once")
     add_near_distance(parser)
     add_out(parser, "evaluation")

@@ -79,7 +79,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help=f"team sizes (default: {' '.join(map(str, TEAM_SIZES))})")
     p.add_argument("--episodes", type=opt.positive_int, default=None,
                    help=f"episodes per cell (default: {EPISODES}; 2 with --quick)")
-    p.add_argument("--seed", type=int, default=7,
+    p.add_argument("--seed", type=opt.nonneg_int, default=7,
                    help="root seed of the test starts (7: never used to tune a controller or train a policy)")
     p.add_argument("--kind", nargs="+", default=None,
                    help="target motion kinds of the moving rows (default: constant random_walk circle evasive)")
@@ -155,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
         ROW_KEYS,
         TEAM_SIZES,
         Registered,
+        check_ray_address,
+        condition_config,
         families,
         markdown,
         plot,
@@ -173,12 +175,18 @@ def run(args: argparse.Namespace) -> int:
     episodes = args.episodes or (QUICK["episodes"] if args.quick else EPISODES)
     conds = families(kinds=tuple(args.kind) if args.kind else TARGET_KINDS, speed=args.speed,
                      failure_time=(base.episode_time / 3.0, base.episode_time / 2.0))
+    for n in ns:  # every cell's world is valid (e.g. --kind) before anything is written
+        for c in conds:
+            condition_config(base, n, c)
+    if args.address is not None:
+        check_ray_address(args.address)  # an unreachable cluster fails here, not after a long wait
     previous = _read_rows(args.merge, episodes) if args.merge else []
     specs = args.policy if args.policy else ([] if args.merge else default_policies())
     entries: list[Any] = [Registered(spec, seed=args.seed) for spec in specs]
     for e in entries:  # a bad spec fails before anything runs
         e.build(e.cell_config(base))
     for model_dir in args.model:
+        opt.check_model_dir(model_dir)  # before the learner (torch, SB3) is imported
         learned = Learned(model_dir)
         learned._policy()  # ValueError naming the directory if it holds no model
         entries.append(learned)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from ._options import add_config_options, add_quiet, config_from_options
+from ._options import add_config_options, add_quiet, config_from_options, nonneg_int
 
 HELP = "simulate one episode with a policy and write it as an animated GIF or MP4"
 
@@ -20,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="hybrid",
                         help="hybrid | random | zero | module:callable (called with the config, must "
                              "return an object with act(obs))")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the start state and of 'random'")
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="seed of the start state and of 'random'")
     parser.add_argument("--out", required=True, help="output file, .gif or .mp4 (MP4 needs ffmpeg on PATH)")
     parser.add_argument("--fps", type=float, default=20.0, help="playback frames per second")
     parser.add_argument("--every", type=int, default=None,
@@ -37,17 +37,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..policies.registry import make_policy
-    from ..render.animation import FfmpegMissingError, check_output_path, save_animation, save_still
+    from ..render.animation import (
+        FfmpegMissingError,
+        check_image_path,
+        check_output_path,
+        save_animation,
+        save_still,
+    )
     from ..render.recording import record_rollout
     from ..reporting import check_output_file
 
-    # every check before simulating: a missing ffmpeg or a bad path fails in a second
+    # every check before simulating, and before anything is written: a missing ffmpeg or a bad
+    # path fails in a second
     try:
         out = check_output_file(check_output_path(args.out))
     except FfmpegMissingError as err:
         raise ValueError(str(err)) from None
     if args.still:
-        check_output_file(args.still, name="--still")
+        check_output_file(check_image_path(args.still), name="--still")
     if not (args.fps > 0 and math.isfinite(args.fps)):
         raise ValueError(f"--fps {args.fps} is invalid: must be a positive number")
     if args.size < 64 or args.size % 2:

@@ -31,7 +31,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", action="append", default=[],
                    help="a trained SB3 run directory (e.g. baselines/models/ppo_n5); repeatable")
     p.add_argument("--episodes", type=opt.positive_int, default=100, help="episodes per cell")
-    p.add_argument("--seed", type=int, default=7,
+    p.add_argument("--seed", type=opt.nonneg_int, default=7,
                    help="root seed of the test starts (7: held out from every run behind the committed policy)")
     p.add_argument("--sweep-dt", type=opt.positive_float, nargs="+", default=[0.01, 0.1], help="control periods")
     p.add_argument("--sweep-noise", type=float, nargs="*", default=None,
@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         run_study,
     )
 
+    for model_dir in args.model:  # before the learner (torch, SB3) is imported: a bad directory fails at once
+        opt.check_model_dir(model_dir)
     base = opt.config_from_options(args, defaults={"init": "in_range", "max_time": 60.0})
     conds = conditions(noise=NOISE_LEVELS if args.sweep_noise is None else args.sweep_noise,
                        dropout=DROPOUT_LEVELS if args.sweep_dropout is None else args.sweep_dropout,

@@ -9,7 +9,16 @@ from __future__ import annotations
 import argparse
 import csv
 
-from ._options import add_config_options, add_out, add_quiet, config_from_options, json_object, nonneg_int, positive_int
+from ._options import (
+    SB3_ALGORITHMS,
+    add_config_options,
+    add_out,
+    add_quiet,
+    config_from_options,
+    json_object,
+    nonneg_int,
+    positive_int,
+)
 
 HELP = "train a shared policy with stable-baselines3 (default) or Ray RLlib (--backend rllib)"
 
@@ -18,10 +27,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     from ..training.task import DEFAULT_REWARD, EVAL_DEFAULTS, REWARDS, task_defaults
 
     p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3", help="learning library")
-    p.add_argument("--algo", default="PPO", help="algorithm: an SB3 class name (PPO, SAC, TD3, A2C, ...); "
-                                                 "RLlib: PPO only")
+    p.add_argument("--algo", default="PPO", choices=SB3_ALGORITHMS,
+                   help="algorithm: an SB3 class name (those for continuous actions); RLlib: PPO only")
     p.add_argument("--timesteps", type=positive_int, default=20_000_000, help="total agent-steps")
-    p.add_argument("--seed", type=int, default=0, help="training seed")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="training seed")
     p.add_argument("--reward", default=DEFAULT_REWARD, choices=sorted(REWARDS),
                    help="named reward weights; --reward-weights / --set reward_weights.KEY=V change some of them")
     p.add_argument("--conditions", default=None, metavar="NAMES",
@@ -51,7 +60,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     v.add_argument("--eval-conditions", default=None, metavar="NAMES",
                    help="with --conditions: the conditions of the training-time evaluation, which share "
                         "--eval-episodes (default: the training conditions)")
-    v.add_argument("--eval-seed", type=int, default=EVAL_DEFAULTS["eval_seed"], help="seed of the starts")
+    v.add_argument("--eval-seed", type=nonneg_int, default=EVAL_DEFAULTS["eval_seed"], help="seed of the starts")
     v.add_argument("--eval-max-time", type=float, default=EVAL_DEFAULTS["eval_max_time"], help="episode length (s)")
     s = p.add_argument_group("stable-baselines3 (--backend sb3)")
     s.add_argument("--n-envs", type=positive_int, default=32, help="parallel environments (slots = n_envs × n_agents)")
@@ -103,9 +112,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--conditions, --init-model, --estimator and --command-scale are available with "
                              "--backend sb3 only")
         return _run_rllib(args, config)
-    from ..training.sb3 import _algorithm_class, train
-
-    _algorithm_class(args.algo)  # an unknown algorithm fails before anything is written
+    from ..training.sb3 import train
     if args.tensorboard:
         try:
             import tensorboard  # noqa: F401

@@ -39,6 +39,19 @@ def check_output_path(path: str | Path) -> Path:
     return p
 
 
+def check_image_path(path: str | Path) -> Path:
+    """Validate a still image's suffix (a format matplotlib writes; none: PNG) before anything
+    is simulated."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    p = Path(path)
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    if p.suffix and p.suffix.lower()[1:] not in kinds:
+        raise ValueError(f"cannot write {str(p)!r}: an image's name must end in one of "
+                         f"{', '.join('.' + k for k in sorted(kinds))}")
+    return p
+
+
 def _gif_writer(fps: float, colors: int) -> Any:
     from matplotlib.animation import PillowWriter
     from PIL import Image

@@ -186,11 +186,11 @@ def _algorithm_class(name: str) -> Any:
 # ---------------------------------------------------------------------- callbacks
 def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval_episodes: int, eval_seed: int,
                eval_freq: int, checkpoint_freq: int, total: int, progress: bool, slots: int,
-               estimator: Any = None) -> list[Any]:
+               estimator: Any = None, algo: str = "PPO") -> list[Any]:
     """``eval_cfgs``: (condition, configuration) pairs; with more than one, ``eval_episodes`` are
     shared among them (at least 10 each), the learning curve pools their episodes and
     ``validation.csv`` holds one row per condition. ``estimator``: ``EstimatorParams`` to evaluate
-    the model behind (as it trains)."""
+    the model behind (as it trains). ``algo``: the algorithm's name, the progress bar's label."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     from ..evaluation import evaluate, summarize
@@ -260,7 +260,7 @@ def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval
         def _on_training_start(self) -> None:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=total, unit="step", unit_scale=True, desc="PPO", smoothing=0.05)
+            self.bar = tqdm(total=total, unit="step", unit_scale=True, desc=algo, smoothing=0.05)
 
         def _on_step(self) -> bool:
             self.bar.n = min(self.num_timesteps, total)
@@ -285,6 +285,31 @@ def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval
 
 
 # ---------------------------------------------------------------------- training
+#: Constructor arguments that ``train`` sets itself (each has its own parameter or option).
+_TRAIN_SETS = ("self", "policy", "env", "seed", "verbose", "device", "policy_kwargs", "tensorboard_log",
+               "_init_setup_model")
+
+
+def check_algo_kwargs(algo_cls: Any, algo_kwargs: dict[str, Any] | None) -> None:
+    """Refuse ``algo_kwargs`` keys that ``algo_cls``'s constructor does not take (read from its
+    signature: no model is built) or that ``train`` sets itself. ``ValueError`` naming them."""
+    keys = list(algo_kwargs or {})
+    own = [k for k in keys if k in _TRAIN_SETS]
+    if own:
+        raise ValueError(f"algo_kwargs={algo_kwargs!r} is invalid: train sets {', '.join(map(repr, own))} itself "
+                         "(seed, tensorboard_log and the network have their own arguments)")
+    import inspect
+
+    params = inspect.signature(algo_cls.__init__).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    unknown = [k for k in keys if k not in params]
+    if unknown:
+        allowed = sorted(k for k in params if k not in _TRAIN_SETS)
+        raise ValueError(f"algo_kwargs={algo_kwargs!r} is invalid: {algo_cls.__name__} takes no argument "
+                         f"{', '.join(map(repr, unknown))} (its arguments: {', '.join(allowed)})")
+
+
 def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int, n_envs: int = 32,
           seed: int = 0, algo: str = "PPO", algo_kwargs: dict[str, Any] | None = None,
           eval_episodes: int = EVAL_DEFAULTS["eval_episodes"], eval_seed: int = EVAL_DEFAULTS["eval_seed"],
@@ -330,6 +355,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
             raise ValueError("eval_conditions needs conditions (a mixture to train on)")
         config = mixture_config(config, conds + val)
     algo_cls = _algorithm_class(algo)  # before touching the run directory: a typo costs nothing
+    check_algo_kwargs(algo_cls, algo_kwargs)
     est_params = None
     if estimator is not None:
         from dataclasses import asdict
@@ -388,7 +414,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     eval_cfgs = ([("train", eval_cfg)] if conds is None else
                  [(c, condition_config(eval_cfg, c, config.obs_extras)) for c in dict.fromkeys(val or conds)])
     cbs = _callbacks(run_dir, eval_cfgs, eval_episodes, eval_seed, eval_freq, checkpoint_freq,
-                     total_timesteps, progress, venv.num_envs, est_params)
+                     total_timesteps, progress, venv.num_envs, est_params, algo=algo)
     cbs[0].training_env_config = config
     model.learn(total_timesteps=total_timesteps, callback=cbs, tb_log_name=run_dir.name)
     model.save(run_dir / "model.zip")
