@@ -244,7 +244,14 @@ def test_an_unreachable_ray_cluster_fails_at_once(tmp_path) -> None:
                                                 ("ray://127.0.0.1:1", "no Ray cluster answers at 127.0.0.1:1"),
                                                 ("nope", "is invalid: give HOST:PORT"),
                                                 ("127.0.0.1:70000", "is invalid: give HOST:PORT")])
-def test_ray_addresses_are_checked_before_anything_is_written(address, match, capsys, tmp_path) -> None:
+def test_ray_addresses_are_checked_before_anything_is_written(address, match, capsys, tmp_path,
+                                                             monkeypatch) -> None:
+    ray = pytest.importorskip("ray")
+
+    def init(*args: object, **kwargs: object) -> None:  # where an unchecked address would wait
+        raise AssertionError("ray.init reached")
+
+    monkeypatch.setattr(ray, "init", init)
     _fails(["leaderboard", "--quick", "--policy", "zero", "--address", address, "--out", str(tmp_path / "o")],
            capsys, match)
     assert not (tmp_path / "o").exists()
