@@ -254,6 +254,8 @@ def test_ray_addresses_are_checked_before_anything_is_written(address, match, ca
     monkeypatch.setattr(ray, "init", init)
     _fails(["leaderboard", "--quick", "--policy", "zero", "--address", address, "--out", str(tmp_path / "o")],
            capsys, match)
+    _fails(["train", "--backend", "rllib", "--address", address, "--timesteps", "10", "--out", str(tmp_path / "o")],
+           capsys, match)
     assert not (tmp_path / "o").exists()
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 
 from ._options import (
     SB3_ALGORITHMS,
@@ -133,11 +134,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_rllib(args: argparse.Namespace, config: object) -> int:
+    if args.algo != "PPO":
+        raise ValueError(f"--algo {args.algo!r} is not available with --backend rllib: only PPO")
+    address = args.address or os.environ.get("RAY_ADDRESS")  # as rllib_train resolves it
+    if address:
+        from ..leaderboard import check_ray_address
+
+        check_ray_address(address)  # an unreachable cluster fails here, before config.json, not after a long wait
     from ..reporting import format_summary
     from ..training import rllib_train
 
-    if args.algo != "PPO":
-        raise ValueError(f"--algo {args.algo!r} is not available with --backend rllib: only PPO")
     record = rllib_train.train_rllib(
         config, args.out, timesteps=args.timesteps, iterations=args.iterations,
         num_env_runners=args.num_env_runners, num_envs_per_runner=args.num_envs_per_runner,
