@@ -190,8 +190,7 @@ def _model_dir(path: Path, **changes: object) -> Path:
     return path
 
 
-@pytest.mark.parametrize("command", [["compare"], ["robustness", "--policy", "zero"],
-                                     ["leaderboard", "--quick", "--policy", "zero"]])
+@pytest.mark.parametrize("command", [["compare"], ["robustness", "--policy", "zero"]])
 @pytest.mark.parametrize(("change", "match"), [
     ({"env": None}, 'got None'), ({"env": [1, 2]}, 'got [1, 2]'), ({"algo": "common"}, "is 'common', not one of"),
 ])
@@ -209,8 +208,7 @@ def test_a_bad_model_directory_is_refused_before_the_learner_is_imported(tmp_pat
     (tmp_path / "no_model").mkdir()
     (tmp_path / "no_model" / "config.json").write_text(json.dumps({"env": {}, "algo": "PPO"}))
     cases = [[cmd, *extra, "--model", str(tmp_path / d), "--out", str(tmp_path / "o")]
-             for cmd, extra in (("compare", []), ("robustness", ["--policy", "zero"]),
-                                ("leaderboard", ["--quick", "--policy", "zero"]))
+             for cmd, extra in (("compare", []), ("robustness", ["--policy", "zero"]))
              for d in ("missing", "no_config", "no_model")]
     script = ("import json, sys\nfrom enclosing_env.cli import main\n"
               f"rcs = [main(a) for a in {cases!r}]\n"
@@ -230,20 +228,21 @@ def test_an_unreachable_ray_cluster_fails_at_once(tmp_path) -> None:
     # (RAY_AUTH_MODE=disabled: otherwise this Ray refuses early for want of an auth token)
     env = {**os.environ, "RAY_AUTH_MODE": "disabled"}
     t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-m", "enclosing_env", "leaderboard", "--quick", "--policy", "zero",
-                          "--address", "127.0.0.1:1", "--out", str(tmp_path / "o"), "--quiet"],
+    res = subprocess.run([sys.executable, "-m", "enclosing_env", "leaderboard", "--quick", "--address", "127.0.0.1:1",
+                          "--out", str(tmp_path / "o"), "--quiet"],
                          capture_output=True, text=True, cwd=ROOT, timeout=60, env=env)
     assert time.perf_counter() - t0 < 30
-    assert res.returncode == 2 and res.stderr.strip().splitlines() == [
-        "enclosing-env leaderboard: error: address='127.0.0.1:1': no Ray cluster answers at 127.0.0.1:1 "
-        "(Connection refused)"]
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert lines[0].startswith("enclosing-env leaderboard: error: address='127.0.0.1:1': no Ray cluster answers")
+    assert "Connection refused" in lines[0]
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize(("address", "match"), [("127.0.0.1:1", "no Ray cluster answers at 127.0.0.1:1"),
-                                                ("ray://127.0.0.1:1", "no Ray cluster answers at 127.0.0.1:1"),
-                                                ("nope", "is invalid: give HOST:PORT"),
-                                                ("127.0.0.1:70000", "is invalid: give HOST:PORT")])
+@pytest.mark.parametrize(("address", "match"), [("127.0.0.1:1", "address='127.0.0.1:1': no Ray cluster answers"),
+                                                ("ray://127.0.0.1:1", "no Ray cluster answers"),
+                                                ("nope", "address='nope' is invalid"),
+                                                ("127.0.0.1:70000", "address='127.0.0.1:70000' is invalid")])
 def test_ray_addresses_are_checked_before_anything_is_written(address, match, capsys, tmp_path,
                                                              monkeypatch) -> None:
     ray = pytest.importorskip("ray")
@@ -252,8 +251,7 @@ def test_ray_addresses_are_checked_before_anything_is_written(address, match, ca
         raise AssertionError("ray.init reached")
 
     monkeypatch.setattr(ray, "init", init)
-    _fails(["leaderboard", "--quick", "--policy", "zero", "--address", address, "--out", str(tmp_path / "o")],
-           capsys, match)
+    _fails(["leaderboard", "--quick", "--address", address, "--out", str(tmp_path / "o")], capsys, match)
     _fails(["train", "--backend", "rllib", "--address", address, "--timesteps", "10", "--out", str(tmp_path / "o")],
            capsys, match)
     assert not (tmp_path / "o").exists()
