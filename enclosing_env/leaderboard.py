@@ -33,7 +33,6 @@ so that a controller does not win a cell by success it bought with collisions.
 from __future__ import annotations
 
 import math
-import socket
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -210,27 +209,6 @@ def run_leaderboard(entries: Sequence[Entry], base: EnclosingConfig, ns: Sequenc
     return _run_on_ray(todo, address, note)
 
 
-#: Seconds to wait for a Ray cluster's port to answer (``check_ray_address``).
-RAY_CONNECT_TIMEOUT = 3.0
-
-
-def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
-    """Refuse a Ray cluster address that nothing answers at within ``timeout`` seconds: ``ray.init``
-    itself retries an unreachable cluster for a minute or more before it gives up. ``HOST:PORT``
-    (the head's GCS port) and ``ray://HOST:PORT`` (its client server) are tried with one TCP
-    connection; "local" and "auto" are Ray's to resolve. ``ValueError`` naming the address."""
-    if address in ("local", "auto"):
-        return
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"address={address!r} is invalid: give HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
-    except OSError as err:
-        reason = "timed out" if isinstance(err, TimeoutError) else (err.strerror or str(err))
-        raise ValueError(f"address={address!r}: no Ray cluster answers at {host}:{port} ({reason})") from None
-
-
 def _run_on_ray(todo: Sequence[Cell], address: str,
                 note: Callable[[int, Mapping[str, Any]], None]) -> list[dict[str, Any]]:
     try:
@@ -241,7 +219,6 @@ def _run_on_ray(todo: Sequence[Cell], address: str,
     if started:
         kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
         if address != "local":
-            check_ray_address(address)
             kw["address"] = address
         try:
             ray.init(**kw)

@@ -26,6 +26,7 @@ import dataclasses
 import inspect
 import json
 import math
+import socket
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -294,6 +295,27 @@ def json_object(text: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
     return value
+
+
+#: Seconds to wait for a Ray cluster's port to answer (``check_ray_address``).
+RAY_CONNECT_TIMEOUT = 3.0
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """Refuse a Ray cluster address that nothing answers at within ``timeout`` seconds: ``ray.init``
+    itself retries an unreachable cluster for a minute or more before it gives up. ``HOST:PORT``
+    (the head's GCS port) and ``ray://HOST:PORT`` (its client server) are tried with one TCP
+    connection; "local" and "auto" are Ray's to resolve. ``ValueError`` naming the address."""
+    if address in ("local", "auto"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"address={address!r} is invalid: give HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as err:
+        reason = "timed out" if isinstance(err, TimeoutError) else (err.strerror or str(err))
+        raise ValueError(f"address={address!r}: no Ray cluster answers at {host}:{port} ({reason})") from None
 
 
 # ---------------------------------------------------------------------- trained models

@@ -155,7 +155,6 @@ def run(args: argparse.Namespace) -> int:
         ROW_KEYS,
         TEAM_SIZES,
         Registered,
-        check_ray_address,
         condition_config,
         families,
         markdown,
@@ -179,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         for c in conds:
             condition_config(base, n, c)
     if args.address is not None:
-        check_ray_address(args.address)  # an unreachable cluster fails here, not after a long wait
+        opt.check_ray_address(args.address)  # an unreachable cluster fails here, not after a long wait
     previous = _read_rows(args.merge, episodes) if args.merge else []
     specs = args.policy if args.policy else ([] if args.merge else default_policies())
     entries: list[Any] = [Registered(spec, seed=args.seed) for spec in specs]

@@ -15,6 +15,7 @@ from ._options import (
     add_config_options,
     add_out,
     add_quiet,
+    check_ray_address,
     config_from_options,
     json_object,
     nonneg_int,
@@ -138,8 +139,6 @@ def _run_rllib(args: argparse.Namespace, config: object) -> int:
         raise ValueError(f"--algo {args.algo!r} is not available with --backend rllib: only PPO")
     address = args.address or os.environ.get("RAY_ADDRESS")  # as rllib_train resolves it
     if address:
-        from ..leaderboard import check_ray_address
-
         check_ray_address(address)  # an unreachable cluster fails here, before config.json, not after a long wait
     from ..reporting import format_summary
     from ..training import rllib_train
