@@ -264,7 +264,7 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> None:
     ap = _Parser(prog="python -m enclosing_env.benchmarl",
-                                 description="BenchMARL MAPPO / IPPO on the enclosing task (native TorchRL env)")
+                 description="BenchMARL MAPPO / IPPO on the enclosing task (native TorchRL env)")
     ap.add_argument("--algorithm", choices=("mappo", "ippo"), default="mappo")
     ap.add_argument("--frames", type=int, default=1_000_000, help="environment frames (env steps × B)")
     ap.add_argument("--n-envs", type=int, default=32, help="environments per collection batch (B)")
