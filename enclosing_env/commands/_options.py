@@ -244,7 +244,7 @@ def add_out(parser: argparse.ArgumentParser, default: str, what: str = "output d
 
 
 def add_near_distance(parser: argparse.ArgumentParser, default: float = 0.1) -> None:
-    parser.add_argument("--near-distance", type=float, default=default,
+    parser.add_argument("--near-distance", type=nonneg_float, default=default,
                         help="pairs of robots closer than this (m) count as a near collision")
 
 
@@ -277,9 +277,38 @@ def positive_float(text: str) -> float:
     return value
 
 
+def nonneg_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number: {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def json_object(text: str) -> dict[str, Any]:
     """argparse type: a JSON object."""
     value = _json_value(text)
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
     return value
+
+
+def check_ray_address(address: str) -> None:
+    """``experiments.bench.check_reachable``: an address nothing answers at fails in seconds."""
+    from ..experiments.bench import check_reachable
+
+    check_reachable(address)
+
+
+def check_model_dir(path: str, name: str = "--model") -> None:
+    """Refuse a directory that cannot be a trained model before torch and SB3 are imported
+    (``training.sb3.check_model_dir``), naming the option."""
+    from ..training.sb3 import check_model_dir as check
+
+    try:
+        check(path)
+    except ValueError as err:
+        raise ValueError(f"{name} {err}") from None

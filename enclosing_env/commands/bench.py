@@ -143,6 +143,10 @@ def _leaderboard(args: argparse.Namespace, names: list[str] | None, episodes: in
     from ..experiments import leaderboard, results
     from ..reporting import prepare_output_dir
 
+    if args.address is not None:
+        from ..experiments.bench import check_reachable
+
+        check_reachable(args.address)  # before anything is written
     out = prepare_output_dir(Path(args.out), leaderboard.FILES)
     res_dir = out / "results"
     res_dir.mkdir(exist_ok=True)

@@ -108,24 +108,25 @@ def run_jobs(jobs: Sequence[Job], *, address: str | None = None, workers: int = 
     return out_  # type: ignore[return-value]
 
 
-#: Seconds to wait for a Ray cluster's address to answer before giving up.
-CONNECT_TIMEOUT = 5.0
+#: Seconds to wait for a Ray cluster's port to answer: ``ray.init`` itself retries an
+#: unreachable cluster for a minute or more before it gives up.
+CONNECT_TIMEOUT = 3.0
 
 
 def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """``ValueError`` within ``timeout`` s if ``address`` ("host:port", "ray://host:port") does
-    not accept a TCP connection ("local" and "auto" are not checked: Ray resolves them)."""
+    """Refuse a Ray cluster address that nothing answers at within ``timeout`` seconds. ``HOST:PORT``
+    (the head's GCS port) and ``ray://HOST:PORT`` (its client server) are tried with one TCP
+    connection; "local" and "auto" are Ray's to resolve. ``ValueError`` naming the address."""
     if address in ("local", "auto"):
         return
-    hostport = address.split("://", 1)[-1]
-    host, _, port = hostport.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"address={address!r} is invalid: use 'local', 'auto', 'HOST:PORT' or 'ray://HOST:PORT'")
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"address={address!r} is invalid: give HOST:PORT, ray://HOST:PORT, 'auto' or 'local'")
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout):
-            pass
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
     except OSError as err:
-        raise ValueError(f"address={address!r}: no Ray cluster answers there ({err})") from None
+        reason = "timed out" if isinstance(err, TimeoutError) else (err.strerror or str(err))
+        raise ValueError(f"address={address!r}: no Ray cluster answers at {host}:{port} ({reason})") from None
 
 
 def _on_ray(jobs: Sequence[Job], address: str, note: Callable[[int, dict[str, Any]], None]) -> list[dict[str, Any]]:
