@@ -191,7 +191,7 @@ def _model_dir(path: Path, **changes: object) -> Path:
 
 @pytest.mark.parametrize("command", [["compare"], ["robustness", "--policy", "zero"]])
 @pytest.mark.parametrize(("change", "match"), [
-    ({"env": None}, 'got None'), ({"env": [1, 2]}, 'got [1, 2]'), ({"algo": "common"}, "is 'common', not one of"),
+    ({"env": None}, "env=None"), ({"env": [1, 2]}, "env=[1, 2]"), ({"algo": "common"}, "algo='common'"),
 ])
 def test_a_model_with_a_malformed_config_is_refused_naming_it(command, change, match, capsys, tmp_path) -> None:
     model = _model_dir(tmp_path / "m", **change)

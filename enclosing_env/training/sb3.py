@@ -143,6 +143,8 @@ def check_model_dir(run_dir: str | Path, model_file: str = "model.zip") -> dict[
     network is. ``ValueError`` naming the directory and the offending field otherwise; the model
     file itself is only read by ``SB3Policy.load``."""
     what = _not_a_model(run_dir)
+    if not Path(run_dir).is_dir():
+        raise ValueError(f"{what}: no such directory")
     config_file = _config_file(Path(run_dir))
     if not config_file.is_file():
         raise ValueError(f"{what}: it has no config.json")
