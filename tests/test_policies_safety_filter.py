@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from enclosing_env.core.config import EnclosingConfig
@@ -330,7 +330,7 @@ def test_reset_forgets_and_an_estimator_passes_its_reset_on():
     for _ in range(3):
         flt.act(np.repeat(_obs(flt, nearest_flag=1.0, nearest_distance=0.4, nearest_bearing=0.0), 2, axis=0))
     assert flt.mem_on.any(axis=1).all()
-    flt.reset(np.array([0]))
+    flt.reset(np.array([True, False]))
     assert flt.mem_on.any(axis=1).tolist() == [False, True]
     est = Estimator(flt, flt.config)
     est.reset()
@@ -491,3 +491,173 @@ def test_two_near_robots_under_the_filter_never_come_nearer(d, b1, dh, v, w):
     flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0)
     dist, _ = _pair_period(flt, p, np.array([0.0, dh]), np.stack([v, w], axis=1))
     assert dist.min() >= d - 1e-4  # checked at 10 samples of the arcs: the worst of 3,000 draws lost 1.3e-5 m
+
+
+# ------------------------------------------------------------------ actuation delay and noise
+def _readings(rng, lay, M):
+    """Random filter observations (M, dim): targets near Z0, near D0's edge or between, robots
+    read near and far, neighbours; a few rows without the target or the nearest robot."""
+    o = np.zeros((M, lay.dim))
+    u = rng.random((M, 6))
+    fields = dict(target_sensed=u[:, 0] < 0.9, in_range=1.0,
+                  d_target=np.where(u[:, 1] < 0.3, rng.uniform(0.2, 0.4, M),
+                                    np.where(u[:, 1] < 0.6, rng.uniform(5.8, 6.1, M), rng.uniform(0.3, 6.0, M))),
+                  alpha_target=rng.uniform(-np.pi, np.pi, M), nearest_flag=u[:, 2] < 0.9,
+                  nearest_distance=rng.uniform(0.02, 0.8, M), nearest_bearing=rng.uniform(-np.pi, np.pi, M),
+                  has_neighbour=u[:, 3] < 0.8, ahead_distance=rng.uniform(0.05, 1.0, M),
+                  ahead_bearing=rng.uniform(-np.pi, np.pi, M), behind_distance=rng.uniform(0.05, 1.0, M),
+                  behind_bearing=rng.uniform(-np.pi, np.pi, M), psi_minus=rng.uniform(0, 2, M),
+                  psi_plus=rng.uniform(0, 2, M))
+    for k, v in fields.items():
+        o[:, lay[k]] = v
+    return o
+
+
+def _rollout(flt, seed, steps=4, M=12):
+    """``flt``'s actions (steps, M, 2) over ``steps`` instants of random readings (half the rows keep
+    theirs from one instant to the next, so the memory fills), random inner actions (a fifth zero)
+    and random own readings of the target (a third missing)."""
+    rng = np.random.default_rng(seed)
+    lay = layout_for(flt.config)
+    o, outs = _readings(rng, lay, M), []
+    for _ in range(steps):
+        o = np.where(rng.random((M, 1)) < 0.5, o, _readings(rng, lay, M))
+        flt.inner.a = np.where(rng.random((M, 1)) < 0.2, 0.0, rng.uniform([-3, -5], [3, 5], (M, 2)))
+        rd = np.where(rng.random(M) < 0.3, np.nan, rng.uniform(0.2, 6.1, M))
+        outs.append(flt.act(o, readings=(rd, rng.uniform(-np.pi, np.pi, M))))
+    return np.array(outs)
+
+
+#: The filter's actions on ``_rollout(seed=0)`` before it knew of delay and noise (the main branch
+#: at 8d14a96, rounded to 1e-12); 24 of the 48 differ from the inner action.
+_BEFORE = np.array([
+    [[2.619396500846, -1.123257880443], [-1.508478065703, 3.76932893329], [2.368370981321, -4.517344049981],
+     [-1.810655814963, 1.362836535995], [1.733070933809, 1.066925067406], [0.0, 0.0],
+     [0.0, 3.15510406659], [-1.697596913567, -4.248673051272], [1.5, -3.0],
+     [-0.0, 2.732645980413], [1.927359636468, -1.016644489018], [-1.23554183899, -2.22879110563]],
+    [[0.0, 0.0], [0.351454316323, 3.451430809582], [-3.0, 3.0],
+     [0.0, 0.0], [-0.0, 3.144143079997], [-2.461840666702, 4.125459074537],
+     [0.0, -3.031368852395], [-1.225876518014, 0.95554854841], [1.5, 3.0],
+     [0.0, 3.0], [0.0, 0.0], [-2.329513108182, -3.387921828933]],
+    [[-0.351761054503, 4.419395858731], [-2.328855921593, 2.691824905148], [-0.0, -2.636793364585],
+     [0.0, -1.498950001887], [0.0, 0.0], [0.0, -1.038945507752],
+     [0.0, -0.428956630712], [-1.682225122115, 3.519583689192], [1.897480226531, -3.644345595477],
+     [0.0, 3.0], [1.461544551073, -2.318239792003], [-1.280423322803, 3.483128149077]],
+    [[0.0, 0.0], [0.0, -3.0], [-3.0, 3.0],
+     [-1.5, 0.0], [0.0, 3.730073484107], [0.0, 0.0],
+     [-2.787887470869, 2.429635082731], [0.0, 0.0], [-2.785316643827, 3.12811658297],
+     [-0.0, 1.665897137616], [0.0, -2.4838189532], [0.0, 0.0]],
+])
+
+
+def test_without_delay_or_noise_the_actions_are_those_of_before():
+    flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG)
+    assert (flt.delay, flt.sigma_v, flt.sigma_omega) == (0, 0.0, 0.0)
+    np.testing.assert_allclose(_rollout(flt, 0), _BEFORE, rtol=0.0, atol=1e-9)
+
+
+def test_the_delay_and_the_noise_come_from_the_robots_own_config():
+    cfg = CFG.replace(actuator_noise={"delay": 2, "v": 0.1, "omega": 0.05})
+    inner = Constant(1.0, 0.0, layout_for(cfg).dim)
+    flt = SafetyFilter(inner, cfg)
+    assert (flt.delay, flt.sigma_v, flt.sigma_omega) == (2, 0.1, 0.05)
+    told = SafetyFilter(inner, CFG, delay=1, sigma_v=0.2, sigma_omega=0.0, noise_k=2.0)
+    assert {k: told.params()[k] for k in ("delay", "sigma_v", "sigma_omega", "noise_k")} == \
+        dict(delay=1, sigma_v=0.2, sigma_omega=0.0, noise_k=2.0)
+    for kw, name in [(dict(delay=-1), "delay=-1"), (dict(delay=1.5), "delay=1.5"), (dict(delay=True), "delay=True"),
+                     (dict(sigma_v=-0.1), "sigma_v=-0.1"), (dict(sigma_omega=float("nan")), "sigma_omega=nan"),
+                     (dict(noise_k=-1.0), "noise_k=-1.0")]:
+        with pytest.raises(ValueError, match=name):
+            SafetyFilter(inner, CFG, **kw)
+
+
+def _queued_run(flt, start, obstacle, actions, delay, k=40):
+    """Robots at ``start`` (R, 3), each reading the other (two robots) or a still robot at
+    ``obstacle`` (one robot) as its nearest, filtered by ``flt`` with the inner actions
+    ``actions[s]`` (R, 2) at instant s; as in the world, each command is applied ``delay`` periods
+    after it was issued (zero actions before the first arrives). Returns the distance at k instants
+    of each period, (periods, k), and whether the command applied in each period was issued while
+    the two were closer than the filter's ``reciprocal``."""
+    state, queue, near_q = np.array(start, float), np.zeros((delay,) + np.shape(actions[0])), [True] * delay
+    dists, near = [], []
+    for a in actions:
+        pts = state[::-1, :2] if obstacle is None else np.asarray(obstacle, float)[None]
+        rel = pts - state[:, :2]
+        d = np.hypot(*rel.T)
+        bearing = np.arctan2(rel[:, 1], rel[:, 0]) - state[:, 2]
+        flt.inner.a = a
+        c = flt.act(np.concatenate([_obs(flt, d_target=30.0, nearest_flag=1.0, nearest_distance=d[i],
+                                         nearest_bearing=bearing[i]) for i in range(len(state))]))
+        queue, near_q = np.concatenate([queue, c[None]]), near_q + [bool(d[0] < flt.reciprocal)]
+        applied, queue, was_near, near_q = queue[0], queue[1:], near_q[0], near_q[1:]
+        xy = unicycle_step(state, applied, np.linspace(0.0, flt.inner_config.dt, k)[:, None])
+        other = xy[:, ::-1, :2] if obstacle is None else np.asarray(obstacle, float)
+        dists.append(np.hypot(*(xy[:, 0, :2] - other[:, 0] if obstacle is None else xy[:, 0, :2] - other).T))
+        near.append(was_near)
+        state = xy[-1]
+    return np.array(dists), np.array(near)
+
+
+_ACTIONS = st.lists(st.tuples(st.floats(-3.0, 3.0), st.floats(-5.0, 5.0)), min_size=8, max_size=8)
+
+
+@settings(max_examples=300, deadline=None)
+@given(d=st.floats(0.05, 0.6), bearing=st.floats(-np.pi, np.pi), heading=st.floats(-np.pi, np.pi),
+       delay=st.integers(0, 3), actions=_ACTIONS)
+def test_under_delay_a_still_robot_is_approached_through_the_barrier_never_past_it(d, bearing, heading, delay,
+                                                                                   actions):
+    # the commands come out of the delay queue; the filter predicts the queued ones, so each new
+    # command's arc keeps the barrier from where the robot will be: a still robot d away is never
+    # nearer than min(d, d_hard) (blind to the delay, about 5 % of such runs went past it)
+    flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0, delay=delay)
+    start = [[-d * np.cos(bearing), -d * np.sin(bearing), heading]]
+    dist, _ = _queued_run(flt, start, (0.0, 0.0), [np.array([a]) for a in actions], delay)
+    assert dist.min() >= min(d, flt.d_hard) - 1e-4
+
+
+@settings(max_examples=400, deadline=None)
+@example(d=0.0955, b1=-0.848, dh=1.446, delay=3, seed=2454782792, hold=False)  # blind: 73 mm nearer
+@example(d=0.0893, b1=-1.768, dh=2.804, delay=2, seed=152221564, hold=False)   # blind: 27 mm nearer
+@given(d=st.floats(0.02, 0.099), b1=st.floats(-np.pi, np.pi), dh=st.floats(-np.pi, np.pi),
+       delay=st.integers(0, 3), seed=st.integers(0, 2 ** 32 - 1), hold=st.booleans())
+def test_two_near_robots_under_delay_never_come_nearer(d, b1, dh, delay, seed, hold):
+    # both robots filtered, their commands out of the delay queue (empty at the start, as in an
+    # episode), random inner actions (held for the run or new each instant): while the commands
+    # applied were issued with the two inside `reciprocal`, their distance never shrinks. Blind to
+    # the delay about 2 % of such runs came nearer; predicting its own queue but translating at
+    # every instant, a robot still did now and then (the other's queue is not known to it)
+    p = np.array([[0.0, 0.0, 0.0], [d * np.cos(b1), d * np.sin(b1), dh]])
+    flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0, delay=delay)
+    acts = np.random.default_rng(seed).uniform([-3.0, -5.0], [3.0, 5.0], (1 if hold else 3 * (delay + 1), 2, 2))
+    dist, near = _queued_run(flt, p, None, np.broadcast_to(acts, (3 * (delay + 1), 2, 2)), delay)
+    upto = len(near) if near.all() else int(np.argmin(near))  # the periods before the first far-issued command
+    assert dist[:upto].min(initial=np.inf) >= d - 1e-4
+
+
+def test_under_actuation_noise_the_worst_case_of_the_arc_keeps_the_bound():
+    # a robot 0.5 m dead ahead; 1.4 m/s for a period ends 0.36 m from it (d_min 0.35): kept with
+    # exact actuators; under 10 % speed noise bounded at 3σ the arc may end 4.2 cm shorter, so the
+    # filter slows to 1.05 m/s, whose worst case ends 0.364 m away
+    reading = dict(nearest_flag=1.0, nearest_distance=0.5, nearest_bearing=0.0)
+    exact = SafetyFilter(Constant(1.4, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0)
+    np.testing.assert_allclose(exact.act(_obs(exact, **reading)), [[1.4, 0.0]])
+    noisy = SafetyFilter(Constant(1.4, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0, sigma_v=0.1)
+    a = noisy.act(_obs(noisy, **reading))[0]
+    np.testing.assert_allclose(a, [1.05, 0.0])
+    assert 0.5 - a[0] * 0.1 * (1.0 + 3 * 0.1) >= 0.35
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+@pytest.mark.parametrize("known", [False, True])
+def test_a_queue_behind_a_stalled_robot_under_actuation_noise_at_physics_resolution(delay, known):
+    # the queue of the test above under 10 % actuation noise (and a delay): a filter that assumes
+    # exact actuators lets a robot stop short of the stalled one by less than d_min in some
+    # episodes; with the noise's reach in its bounds none does
+    cfg = EnclosingConfig(dt=0.1, physics_dt=0.01, max_time=4.0, n_agents=3, init="given", obs_mode="rl",
+                          action_scale=(3.0, 5.0),
+                          initial_state=((0.0, 2.0, 0.0), (-0.45, 2.0, 0.0), (-1.95, 2.0, 0.0)),
+                          failures={"mode": "stall", "count": 1, "time": 0.0, "robots": (0,), "detect": True},
+                          actuator_noise={"v": 0.1, "omega": 0.1, "delay": delay})
+    flt = SafetyFilter(Forward(3.0), cfg, **({} if known else dict(sigma_v=0.0, sigma_omega=0.0)))
+    closest = np.array([r["min_distance"] for r in evaluate(flt, flt.config, 20, seed=0, batch_size=20).rows()])
+    assert (closest.min() >= 0.35) == known, closest.min()

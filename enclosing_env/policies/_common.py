@@ -105,9 +105,32 @@ class LocalController:
         return saturate(raw, self.config.v_max, self.config.omega_max)[0]
 
 
+def reset_mask(rows: Any, robots: int | None, who: str) -> np.ndarray | None:
+    """The robots a stateful controller's ``reset(rows)`` restarts: None (``reset()``: every robot),
+    or ``rows`` as a boolean mask (M,) over the flattened robots, M = ``robots`` (the state's size;
+    None: no state yet, any length). Anything else is refused with a ``ValueError`` naming it: an
+    integer or an index array is ambiguous (``reset(100)`` would restart robot row 100, not start
+    100 new episodes), so it is not accepted."""
+    if rows is None:
+        return None
+    mask = np.asarray(rows)
+    if mask.dtype != np.bool_ or mask.ndim != 1:
+        raise ValueError(f"{who}.reset(rows={rows!r}) is invalid: call reset() to restart every robot, or "
+                         "reset(mask) with a boolean mask over the robots (an integer or an index array is "
+                         "not accepted: reset(100) would restart robot row 100, not 100 new episodes)")
+    if robots is not None and len(mask) != robots:
+        raise ValueError(f"{who}.reset(rows=...) is invalid: the mask has {len(mask)} entries, the state "
+                         f"{robots} robots")
+    return mask
+
+
 def reset_inner(inner: Any, rows: np.ndarray | None) -> None:
-    """Pass a wrapper's ``reset(rows)`` on to the controller it wraps, if that one has a reset
-    (a stateful controller: ``SafetyFilter`` with memory, ``Estimator``)."""
+    """Pass a wrapper's ``reset(rows)`` (None or a boolean mask, ``reset_mask``) on to the
+    controller it wraps, if that one has a reset (a stateful controller: ``SafetyFilter``,
+    ``Estimator``)."""
     inner_reset = getattr(inner, "reset", None)
     if callable(inner_reset):
-        inner_reset(rows)
+        if rows is None:
+            inner_reset()
+        else:
+            inner_reset(rows)

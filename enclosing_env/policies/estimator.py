@@ -108,7 +108,8 @@ The estimator reads and returns the inner controller's own observation layout (`
 is ``config``); it needs no observation group, and uses ``age`` and ``rates`` when present.
 
 **State and episodes.** The state is sized on the first ``act`` and kept between calls: call
-``reset()`` when an episode starts (``evaluation.evaluate`` and everything built on it do).
+``reset()`` when an episode starts (``evaluation.evaluate`` and everything built on it do), or
+``reset(mask)`` with a boolean mask over the robots whose episodes restart; an integer is refused.
 A batch of a different size starts a fresh state, so does a robot whose reading is the first of
 its episode. ``act`` accepts any leading shape with the same number of robots as the state.
 """
@@ -123,7 +124,7 @@ import numpy as np
 from ..core.config import EnclosingConfig
 from ..core.dynamics import unicycle_step, wrap_angle
 from ..core.observation import RL_FIELDS, layout_for, rl_features
-from ._common import check_param, reset_inner
+from ._common import check_param, reset_inner, reset_mask
 
 
 @dataclass(frozen=True)
@@ -298,14 +299,19 @@ class Estimator:
 
     # ----------------------------------------------------------------- state
     def reset(self, rows: np.ndarray | None = None) -> None:
-        """Forget every robot's estimates (the next ``act`` starts a new episode), or only those of
-        ``rows`` (an index or mask into the flattened robots: their episodes restart). Passed on to
-        the inner controller when it has a ``reset`` (a ``SafetyFilter`` with memory)."""
-        reset_inner(self.inner, rows)
-        if rows is None or self._n is None:
+        """``reset()``: forget every robot's estimates (the next ``act`` starts new episodes);
+        ``reset(mask)``: only those of the robots where the boolean ``mask`` (over the flattened
+        robots) is True (their episodes restart). These are the only forms: an integer or an index
+        array is refused with a ``ValueError`` naming it, state untouched (``reset(100)`` would
+        restart robot row 100, not start 100 episodes). Passed on to the inner controller when it
+        has a ``reset`` (a ``SafetyFilter``)."""
+        mask = reset_mask(rows, self._n, type(self).__name__)
+        reset_inner(self.inner, mask)
+        if mask is None or self._n is None:
             self._n = None
             return
-        for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied,
+        rows = mask
+        for arr in (self.pose, self.x, self.P, self.psi, self.nu, self.psi_var, self.psi_z, self.applied, self.queue,
                     self.z_hist, self.z_step, self.z_walk, self.z_mean, self.psi_step, self.psi_walk):
             arr[rows] = 0.0
         self.meas_var[rows] = self._meas_prior
@@ -342,7 +348,8 @@ class Estimator:
         self.psi_count = np.zeros(M, dtype=np.int64)  # readings since the gaps' last restart
         self.psi_step = np.zeros((M, 2))      # the gaps' last step less its prediction
         self.psi_walk = np.zeros((M, 2, 2))   # its mean square and lag-one product (C0, C1)
-        self.applied = np.zeros((M, 2))       # the physical action of the previous step
+        self.applied = np.zeros((M, 2))       # the physical action applied over the last period
+        self.queue = np.zeros((M, self.config.actuator_noise.delay, 2))  # commands not yet applied (oldest first)
         self.z_hist = np.zeros((M, 2, 2))     # the last two fresh target points (newest first)
         self.z_count = np.zeros(M, dtype=np.int64)  # consecutive fresh readings
         self.noise_n = np.zeros(M, dtype=np.int64)  # second differences averaged into z_walk
@@ -641,9 +648,13 @@ class Estimator:
 
     def command(self, action: np.ndarray, ctx: tuple[np.ndarray, ...]) -> np.ndarray:
         """The real command (M, 2) for the inner controller's action (M, 2) on ``observe``'s
-        observation; remembered (saturated to ``bound``) for the dead reckoning."""
+        observation; queued for the dead reckoning, which moves by the command applied over each
+        period (saturated to ``bound``): under ``config.actuator_noise.delay`` = m, the one issued m
+        instants earlier (zero before the first arrives), as the world applies it."""
         phys = self._real(np.asarray(action, dtype=np.float64), *ctx)
-        self.applied = np.clip(phys, -self.bound, self.bound)
+        stack = np.concatenate([self.queue, phys[:, None]], axis=1)
+        self.queue = stack[:, 1:]
+        self.applied = np.clip(stack[:, 0], -self.bound, self.bound)
         return phys
 
     def _real(self, a: np.ndarray, th: np.ndarray, th_v: np.ndarray, vt: np.ndarray,

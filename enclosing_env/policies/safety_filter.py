@@ -113,15 +113,15 @@ import numpy as np
 from ..core.config import OBS_EXTRAS, EnclosingConfig
 from ..core.dynamics import unicycle_step
 from ..core.observation import layout_for
-from ._common import check_param, reset_inner
+from ._common import check_param, reset_inner, reset_mask
 
 #: Defaults of the filter (m, m, m, fraction of the turn-rate scale, arc samples, cost weight,
 #: memory radius (m), still tolerance (m), the angular neighbours' band (m; 0: not guarded), the
 #: barrier's rate and its floor (m), the retreat speed at an edge (m/s; 0: off), the distance (m)
-#: within which a moving robot is met reciprocally (0: off)).
+#: within which a moving robot is met reciprocally (0: off), the actuation noise's bound in σ).
 FILTER_DEFAULTS: dict[str, float] = dict(d_min=0.35, z0_margin=0.05, d0_margin=0.1, turn=0.6, samples=10, w_cost=0.3,
                                          remember=1.0, still_tol=0.02, neighbours=0.35, gamma=0.1, d_hard=0.1,
-                                         retreat=0.5, reciprocal=0.1)
+                                         retreat=0.5, reciprocal=0.1, noise_k=3.0)
 #: How many still robots each robot remembers.
 MEMORY_SLOTS = 3
 #: A nearest reading within this distance (m) of a remembered robot is that robot.
@@ -187,7 +187,9 @@ class SafetyFilter:
                  still_tol: float = FILTER_DEFAULTS["still_tol"],
                  neighbours: float = FILTER_DEFAULTS["neighbours"], gamma: float = FILTER_DEFAULTS["gamma"],
                  d_hard: float = FILTER_DEFAULTS["d_hard"], retreat: float = FILTER_DEFAULTS["retreat"],
-                 reciprocal: float = FILTER_DEFAULTS["reciprocal"]) -> None:
+                 reciprocal: float = FILTER_DEFAULTS["reciprocal"], delay: int | None = None,
+                 sigma_v: float | None = None, sigma_omega: float | None = None,
+                 noise_k: float = FILTER_DEFAULTS["noise_k"]) -> None:
         if not callable(getattr(inner, "act", None)):
             raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
         if not isinstance(inner_config, EnclosingConfig):
@@ -206,6 +208,16 @@ class SafetyFilter:
         self.d_hard = check_param("d_hard", d_hard, low=0.0)
         self.retreat = check_param("retreat", retreat, low=0.0)
         self.reciprocal = check_param("reciprocal", reciprocal, low=0.0)
+        # the robot's own actuator (module docstring): its delay and noise, from inner_config unless given
+        act = inner_config.actuator_noise
+        self.delay = act.delay if delay is None else delay
+        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) \
+                or not 0 <= self.delay <= 10_000:
+            raise ValueError(f"delay={delay!r} is invalid: must be an integer in [0, 10000] (control steps)")
+        self.delay = int(self.delay)
+        self.sigma_v = check_param("sigma_v", act.v if sigma_v is None else sigma_v, low=0.0)
+        self.sigma_omega = check_param("sigma_omega", act.omega if sigma_omega is None else sigma_omega, low=0.0)
+        self.noise_k = check_param("noise_k", noise_k, low=0.0)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 1 <= samples <= 1000:
             raise ValueError(f"samples={samples!r} is invalid: must be an integer in [1, 1000]")
         self.samples = int(samples)
@@ -232,25 +244,33 @@ class SafetyFilter:
         return dict(d_min=self.d_min, z0_margin=self.z0_margin, d0_margin=self.d0_margin, turn=self.turn,
                     samples=self.samples, w_cost=self.w_cost, remember=self.remember, still_tol=self.still_tol,
                     neighbours=self.neighbours, gamma=self.gamma, d_hard=self.d_hard, retreat=self.retreat,
-                    reciprocal=self.reciprocal)
+                    reciprocal=self.reciprocal, delay=self.delay, sigma_v=self.sigma_v, sigma_omega=self.sigma_omega,
+                    noise_k=self.noise_k)
 
     # ----------------------------------------------------------------- memory
     def reset(self, rows: np.ndarray | None = None) -> None:
-        """Forget every robot's memory (the next ``act`` starts a new episode), or only that of
-        ``rows`` (an index or mask into the flattened robots). Passed on to the inner controller."""
-        reset_inner(self.inner, rows)
-        if rows is None or self._m is None:
+        """``reset()``: forget every robot's memory and queued commands (the next ``act`` starts new
+        episodes); ``reset(mask)``: only those of the robots where the boolean ``mask`` (over the
+        flattened robots) is True. Any other argument (an integer, an index array) is refused with
+        a ``ValueError`` (``_common.reset_mask``), state untouched. Passed on to the inner controller."""
+        mask = reset_mask(rows, self._m, type(self).__name__)
+        reset_inner(self.inner, mask)
+        if mask is None or self._m is None:
             self._m = None
             return
-        self.pose[rows] = 0.0
-        self.applied[rows] = 0.0
-        self.mem_on[rows] = False
-        self.last_on[rows] = False
+        self.pose[mask] = 0.0
+        self.applied[mask] = 0.0
+        self.queue[mask] = 0.0
+        self.steps[mask] = 0
+        self.mem_on[mask] = False
+        self.last_on[mask] = False
 
     def _start(self, M: int) -> None:
         self._m = M
         self.pose = np.zeros((M, 3))                       # odometry: (x, y, θ) from the episode's start
-        self.applied = np.zeros((M, 2))                    # the action of the previous instant (saturated)
+        self.applied = np.zeros((M, 2))                    # the command applied over the last period (saturated)
+        self.queue = np.zeros((M, self.delay, 2))          # the commands issued, not yet applied (oldest first)
+        self.steps = np.zeros(M, dtype=np.int64)           # the instants of the episode so far
         self.mem = np.zeros((M, MEMORY_SLOTS, 2))          # remembered still robots (odometry frame)
         self.mem_on = np.zeros((M, MEMORY_SLOTS), dtype=bool)
         self.last = np.zeros((M, 2))                       # the previous nearest reading's point
@@ -258,15 +278,9 @@ class SafetyFilter:
 
     def _remembered(self, nn: np.ndarray, dn: np.ndarray, bn: np.ndarray,
                     f: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Move the odometry on, update the memory with this instant's nearest reading (module
-        docstring) and return the remembered robots to avoid besides the reading: (M, S, 2)
-        positions in the robot's frame (x ahead, y left) and (M, S) which slots count. ``f``: the
-        observation's fields by name."""
-        M = len(dn)
-        if self._m != M:
-            self._start(M)
-        else:
-            self.pose = unicycle_step(self.pose, self.applied, self.inner_config.dt)
+        """Update the memory with this instant's nearest reading (module docstring) and return the
+        remembered robots to avoid besides the reading: (M, S, 2) positions in the robot's frame
+        (x ahead, y left) and (M, S) which slots count. ``f``: the observation's fields by name."""
         x, y, th = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
         z = np.stack([x + dn * np.cos(th + bn), y + dn * np.sin(th + bn)], axis=-1)
         still = nn & self.last_on & (np.hypot(*(z - self.last).T) < self.still_tol)
@@ -305,16 +319,22 @@ class SafetyFilter:
         return np.minimum(band, d - self.gamma * np.maximum(d - self.d_hard, 0.0))
 
     def _keeps(self, x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, d: np.ndarray,
-               band: float) -> np.ndarray:
+               band: float, spread: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Which candidate arcs (x, y: (N, C, K)) keep a robot now at (px, py) of the robot's frame,
         d away, at least ``_clear(band, d)`` away, and, where d < ``reciprocal``, never move
-        towards it along the line between them: (N, C)."""
-        dist = np.hypot(x - px[:, None, None], y - py[:, None, None]).min(axis=-1)
-        ok = dist >= self._clear(band, d)[:, None] - 1e-9
+        towards it along the line between them: (N, C). ``spread``: the actuation noise's reach
+        (``_reach``); the bounds then hold for its worst case, from the worst-case start."""
+        dist = np.hypot(x - px[:, None, None], y - py[:, None, None])
+        if spread is not None:
+            r, e0 = spread
+            dist, d = dist - r, np.maximum(d - e0, 0.0)
+        ok = dist.min(axis=-1) >= self._clear(band, d)[:, None] - 1e-9
         near = d < self.reciprocal
         if near.any():  # reciprocal: never move towards a robot this near (module docstring)
-            toward = (x * px[:, None, None] + y * py[:, None, None]).max(axis=-1)
-            ok &= ~near[:, None] | (toward <= 1e-9 * np.maximum(d, 1e-9)[:, None])
+            toward = x * px[:, None, None] + y * py[:, None, None]
+            if spread is not None:  # the displacement's own spread, along the line (times its length)
+                toward = toward + (r - e0[:, None, None]) * np.hypot(px, py)[:, None, None]
+            ok &= ~near[:, None] | (toward.max(axis=-1) <= 1e-9 * np.maximum(d, 1e-9)[:, None])
         return ok
 
     def _arcs(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -329,16 +349,20 @@ class SafetyFilter:
         return x, y
 
     def _edges(self, x: np.ndarray, y: np.ndarray, d: np.ndarray, bearing: np.ndarray,
-               on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+               on: np.ndarray, spread: tuple[np.ndarray, np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
         """Which candidate arcs (x, y: (N, C, K)) keep the Z0 and D0 bounds (module docstring) for a
         target now at range ``d`` and ``bearing`` of the robot's frame, where ``on`` (elsewhere all):
-        (N, C); and the arcs' distances to that target (N, C, K)."""
+        (N, C); and the arcs' distances to that target (N, C, K). ``spread``: as for ``_keeps``."""
         R, r0 = self.inner_config.R, self.inner_config.r0
         tx, ty = (d * np.cos(bearing))[:, None, None], (d * np.sin(bearing))[:, None, None]
         dist = np.hypot(x - tx, y - ty)
-        ok = ~on[:, None] | (dist.min(axis=-1) >= np.minimum(r0 + self.z0_margin, d)[:, None] - 1e-9)
+        lo, hi, d_lo, d_hi = dist, dist, d, d
+        if spread is not None:
+            lo, hi, d_lo, d_hi = dist - spread[0], dist + spread[0], d - spread[1], d + spread[1]
+        ok = ~on[:, None] | (lo.min(axis=-1) >= np.minimum(r0 + self.z0_margin, d_lo)[:, None] - 1e-9)
         inside = on & (d <= 2.0 * R)
-        ok &= ~inside[:, None] | (dist.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, d)[:, None] + 1e-9)
+        ok &= ~inside[:, None] | (hi.max(axis=-1) <= np.maximum(2.0 * R - self.d0_margin, d_hi)[:, None] + 1e-9)
         return ok, dist
 
     def _retreat(self, ok: np.ndarray, end: np.ndarray, outer: np.ndarray, inner: np.ndarray,
@@ -378,6 +402,21 @@ class SafetyFilter:
         a = np.array(self.inner.act(obs[..., self._inner_idx]), dtype=np.float64).reshape(-1, 2)
         o = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
         f = {k: o[:, i] for k, i in self._f.items()}
+        if self._m != len(o):
+            self._start(len(o))
+        elif self.remember > 0.0:  # the odometry moves by the command applied over the last period
+            self.pose = unicycle_step(self.pose, self.applied, self.inner_config.dt)
+        nn = f["nearest_flag"] > 0.5
+        if self.remember > 0.0:  # the memory follows this instant's readings
+            pts, use = self._remembered(nn, f["nearest_distance"], f["nearest_bearing"], f)
+        pose, e_p, e_th = self._committed()
+        waits = self._waits(f)
+        if self.delay:  # everything as the robot will see it when its new command applies
+            f = self._seen_after(f, pose)
+            if self.remember > 0.0:
+                pts = np.stack(_seen_from(pose, pts[..., 0], pts[..., 1]), axis=-1)
+            if readings is not None:
+                readings = _polar(*_seen_from(pose, *_cartesian(*readings)))
         v0, w0 = a[:, 0], a[:, 1]
         side = np.where(np.sin(f["nearest_bearing"]) >= 0.0, -1.0, 1.0)  # turn away from the nearest robot
         s = np.array(SPEED_SCALES)
@@ -397,25 +436,25 @@ class SafetyFilter:
             vc = np.concatenate([vc, np.broadcast_to(ev, (len(v0), len(ev)))], axis=1)
             wc = np.concatenate([wc, np.broadcast_to(ew, (len(v0), len(ew)))], axis=1)
         x, y = self._arcs(vc, wc)
+        spread = self._reach(vc, wc, e_p, e_th)
         ok = np.ones(vc.shape, dtype=bool)
-        nn = f["nearest_flag"] > 0.5
         dn, bn = f["nearest_distance"], f["nearest_bearing"]
-        ok &= ~nn[:, None] | self._keeps(x, y, dn * np.cos(bn), dn * np.sin(bn), dn, self.d_min)
+        ok &= ~nn[:, None] | self._keeps(x, y, dn * np.cos(bn), dn * np.sin(bn), dn, self.d_min, spread)
         if self.neighbours:
             nb = f["has_neighbour"] > 0.5
             for side_ in ("ahead", "behind"):
                 dj, bj = f[f"{side_}_distance"], f[f"{side_}_bearing"]
-                ok &= ~nb[:, None] | self._keeps(x, y, dj * np.cos(bj), dj * np.sin(bj), dj, self.neighbours)
+                ok &= ~nb[:, None] | self._keeps(x, y, dj * np.cos(bj), dj * np.sin(bj), dj, self.neighbours, spread)
         if self.remember > 0.0:
-            pts, use = self._remembered(nn, dn, bn, f)
             for j in range(MEMORY_SLOTS):
                 px, py = pts[:, j, 0], pts[:, j, 1]
-                ok &= ~use[:, j, None] | self._keeps(x, y, px, py, np.hypot(px, py), self.d_min)
-        edges, dist_t = self._edges(x, y, dt_, at, sensed)
+                ok &= ~use[:, j, None] | self._keeps(x, y, px, py, np.hypot(px, py), self.d_min, spread)
+        edges, dist_t = self._edges(x, y, dt_, at, sensed, spread)
         ok &= edges
         if readings is not None:  # the same edge bounds on the robot's own reading of the target
             has = np.isfinite(readings[0])
-            ok &= self._edges(x, y, np.where(has, readings[0], 1.0), readings[1], has)[0]
+            ok &= self._edges(x, y, np.where(has, readings[0], 1.0), readings[1], has, spread)[0]
+        ok &= ~waits[:, None] | (vc == 0.0)
         ok[:, len(s) - 1] = True  # standing still (inner turn rate) changes no distance
         cost = np.abs(vc - v0[:, None]) / self._v_bound + self.w_cost * np.abs(wc - w0[:, None]) / self._w_bound
         if retreat:
@@ -427,9 +466,92 @@ class SafetyFilter:
             held = nn & (dn < self.reciprocal) & (vc[rows, pick] == 0.0) & ok[:, spin]
             pick = np.where(held, spin, pick)
         out = np.stack([vc[rows, pick], wc[rows, pick]], axis=-1)
-        if self.remember > 0.0:
-            self.applied = np.clip(out, -self._bound, self._bound)
+        self._issue(out)
         return out.reshape(lead + (2,))
+
+    # ----------------------------------------------------------------- delay and noise
+    def _waits(self, f: dict[str, np.ndarray]) -> np.ndarray:
+        """Which robots may not translate at this instant (M,): under a delay, those within
+        ``reciprocal`` of a robot they read (the nearest, an angular neighbour) except at every
+        (delay + 1)-th instant of the episode (module docstring). Counts the instant."""
+        slot = self.steps % (self.delay + 1) == 0
+        self.steps = self.steps + 1
+        if not self.delay or self.reciprocal == 0.0:
+            return np.zeros(len(slot), dtype=bool)
+        near = (f["nearest_flag"] > 0.5) & (f["nearest_distance"] < self.reciprocal)
+        if self.neighbours:
+            close = np.minimum(f["ahead_distance"], f["behind_distance"]) < self.reciprocal
+            near |= (f["has_neighbour"] > 0.5) & close
+        return near & ~slot
+
+    def _issue(self, out: np.ndarray) -> None:
+        """Queue the commands ``out`` (M, 2); the oldest leaves the queue: it is the one applied over
+        the coming period (``out`` itself without delay), which the odometry moves by next."""
+        stack = np.concatenate([self.queue, out[:, None]], axis=1)
+        self.queue = stack[:, 1:]
+        self.applied = np.clip(stack[:, 0], -self._bound, self._bound)
+
+    def _committed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the queued commands take the robot before its new command applies: its pose (M, 3)
+        in its current frame (saturated as the world does), and how far the actuation noise may
+        take it off that position (m) and heading (rad), (M,) each (zero without noise)."""
+        M, dt = self._m, self.inner_config.dt
+        pose, e_p, e_th = np.zeros((M, 3)), np.zeros(M), np.zeros(M)
+        for j in range(self.delay):
+            cmd = self.queue[:, j]
+            e_p = e_p + self._stray(cmd[:, 0], cmd[:, 1], e_th, dt)
+            e_th = e_th + self.noise_k * self.sigma_omega * np.abs(cmd[:, 1]) * dt
+            pose = unicycle_step(pose, np.clip(cmd, -self._bound, self._bound), dt)
+        return pose, e_p, e_th
+
+    def _stray(self, v: np.ndarray, w: np.ndarray, e_th: np.ndarray, t: Any) -> Any:
+        """How far the arc of (v, ω) after time t may stray from its nominal end under actuation
+        noise bounded by ``noise_k`` σ, with the heading already up to ``e_th`` off (module
+        docstring): k σ_v |v| t + |v| (1 + k σ_v) (e_θ t + k σ_ω |ω| t²/2)."""
+        kv, kw = self.noise_k * self.sigma_v, self.noise_k * self.sigma_omega
+        av = np.abs(v)
+        return kv * av * t + av * (1.0 + kv) * (e_th * t + 0.5 * kw * np.abs(w) * t * t)
+
+    def _reach(self, vc: np.ndarray, wc: np.ndarray, e_p: np.ndarray,
+               e_th: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The actuation noise's reach along the candidate arcs (vc, wc: (N, C)): the radius (N, C, K)
+        around each sample within which the robot stays, and that at the arc's start (N,); None
+        without noise (the nominal arcs are exact)."""
+        if self.sigma_v == 0.0 and self.sigma_omega == 0.0:
+            return None
+        r = e_p[:, None, None] + self._stray(vc[..., None], wc[..., None], e_th[:, None, None], self._t)
+        return r, e_p
+
+    @staticmethod
+    def _seen_after(f: dict[str, np.ndarray], pose: np.ndarray) -> dict[str, np.ndarray]:
+        """The fields ``f`` with every position read (the target, the nearest robot, the angular
+        neighbours) seen from ``pose`` (M, 3) of the robot's current frame, taken fixed."""
+        g = dict(f)
+        for dk, bk in _POLAR_FIELDS:
+            if dk in g:
+                g[dk], g[bk] = _polar(*_seen_from(pose, *_cartesian(g[dk], g[bk])))
+        return g
+
+
+#: The (distance, bearing) pairs of the filter's observation.
+_POLAR_FIELDS = (("d_target", "alpha_target"), ("nearest_distance", "nearest_bearing"),
+                 ("ahead_distance", "ahead_bearing"), ("behind_distance", "behind_bearing"))
+
+
+def _cartesian(d: np.ndarray, bearing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return d * np.cos(bearing), d * np.sin(bearing)
+
+
+def _polar(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.hypot(x, y), np.arctan2(y, x)
+
+
+def _seen_from(pose: np.ndarray, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (px, py) of the robot's frame (M, ...) in the frame of ``pose`` (M, 3): (x ahead, y left)."""
+    X, Y, th = (_trailing(pose[:, i], px.ndim) for i in range(3))
+    rx, ry = px - X, py - Y
+    c, s_ = np.cos(th), np.sin(th)
+    return c * rx + s_ * ry, -s_ * rx + c * ry
 
 
 __all__ = ["FILTER_DEFAULTS", "MATCH", "MEMBER_MARGIN", "MEMORY_SLOTS", "RETREAT_SPEEDS", "SPEED_SCALES",
