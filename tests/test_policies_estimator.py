@@ -480,3 +480,58 @@ def test_the_inner_filter_is_given_the_raw_reading_in_the_frame_it_is_shown(worl
         stale += int((~fresh).sum())
     assert (turned > 0) == (world == "constant")  # a moving target turns the bearings to the virtual heading
     assert (stale > 0) == (world == "dropout")
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_under_actuation_delay_the_dead_reckoning_moves_by_the_applied_command(delay):
+    # the world applies each command `delay` periods after it was issued: dead-reckoned by the
+    # command just issued (as before), exact readings of a static target no longer pass through
+    cfg = CFG.replace(actuator_noise={"delay": delay}, max_time=10.0)
+    shown = {}
+    for told in (True, False):
+        rec = Recorder(cfg)
+        est = Estimator(rec, cfg if told else CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=False, radial_time=0.0)
+        _, _, raw = _roll(cfg, est, 40)
+        lay = layout_for(cfg)
+        keep = [lay["d_target"], lay["alpha_target"]]
+        shown[told] = max(np.abs(s.reshape(o.shape)[..., keep] - o[..., keep]).max() for s, o in zip(rec.seen, raw))
+    assert shown[True] < 2e-5 < 1e-2 < shown[False], shown
+
+
+def _filtered_estimator():
+    from enclosing_env.policies.safety_filter import SafetyFilter
+
+    flt = SafetyFilter(make_policy("hybrid", CFG), CFG)
+    est = Estimator(flt, flt.config)
+    sim = BatchSim(flt.config, 2, split="validation")
+    obs = sim.reset(seed=1)
+    for _ in range(5):
+        obs = sim.step(est.act(obs)).obs
+    return est, flt
+
+
+@pytest.mark.parametrize("bad", [100, np.int64(2), np.array([0, 1]), [1, 0], np.array([0.0, 1.0]), True])
+def test_reset_takes_nothing_or_a_boolean_mask_and_refuses_an_index(bad):
+    # reset(100) would restart robot row 100, not start 100 episodes: refused, the state untouched
+    est, flt = _filtered_estimator()
+    before = [a.copy() for a in (est.x, est.pose, est.tracked, flt.pose, flt.queue, flt.steps)]
+    with pytest.raises(ValueError, match=r"Estimator\.reset\(rows=" + __import__("re").escape(repr(bad))):
+        est.reset(bad)
+    for a, b in zip(before, (est.x, est.pose, est.tracked, flt.pose, flt.queue, flt.steps)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="the mask has 3 entries, the state 10 robots"):
+        est.reset(np.array([True, False, True]))
+    with pytest.raises(ValueError, match=r"SafetyFilter\.reset\(rows="):
+        flt.reset(bad)
+
+
+def test_reset_with_a_mask_restarts_those_robots_and_passes_the_mask_on():
+    est, flt = _filtered_estimator()
+    first = np.arange(10) < 5  # the robots of the batch's first episode
+    x = est.x.copy()
+    est.reset(first)
+    assert not est.tracked[first].any() and est.tracked[~first].all()
+    np.testing.assert_array_equal(est.x[~first], x[~first])
+    assert (flt.steps[first] == 0).all() and (flt.steps[~first] == 5).all()
+    est.reset()
+    assert est._n is None and flt._m is None
