@@ -87,8 +87,44 @@ too when
   or no robot is sensed at all, or
 * it is farther than ``remember`` from the robot.
 
+**Actuation delay** (``delay`` = m control steps: the robot's own ``actuator_noise.delay``, from
+``inner_config`` unless given). The world applies each command m periods after it was issued
+(zero actions until the first arrives: ``core.models.actuators``), so the command issued now
+drives the robot over the period that starts m periods on, from wherever the m queued commands
+take it. The robot knows those: it keeps the commands it issued (``queue``), rolls its queue
+forward (the queued arcs, saturated to (v̄, ω̄), from its current pose), and checks every bound
+above from that predicted pose, with the target and the other robots still taken fixed at their
+measured positions; the memory's odometry moves by the command actually applied. Blind to the
+delay, the filter checked a command's arc from a pose the robot would have left by the time it
+applied it: driving at random near a still robot d away, about one run in 200 at a delay of 2
+or 3 came nearer than min(d, d_hard), and two near robots closed in (tests). What another robot does over those m periods is not known, and the reciprocal rule
+(both robots keep to the line between them at the start of the period) holds only if neither
+moves meanwhile. So under a delay a robot within ``reciprocal`` of a robot it reads (the nearest,
+an angular neighbour) translates only at every (m + 1)-th instant of its episode, and may only
+turn on the spot at the others: when a slot instant comes, the commands queued by both are
+rotations, each stands where the other read it until the slot's commands apply, and the rule's
+argument holds as without delay. From a near pair with no translation queued (an episode's
+start) their distance cannot shrink. Other robots' motion is unseen for m + 1 periods, not one:
+``d_min`` and ``neighbours`` must cover what another robot closes in that time.
+
+**Actuation noise** (``sigma_v``, ``sigma_omega``: the relative σ of the robot's own actuators, from
+``inner_config.actuator_noise`` unless given; ``noise_k`` = k, the bound in σ, default 3). Known
+from the config, not measured: the filter reads relative positions of robots that move on their
+own, which cannot tell its own actuation error from their motion (the ``Estimator`` detects a
+drift of the target point, latched, but does not size σ_v and σ_ω). Under v' = v (1 + σ_v ξ_v),
+ω' = ω (1 + σ_ω ξ_ω) with |ξ| ≤ k, an arc started with its heading up to e_θ off strays from its
+nominal point after time t by at most k σ_v |v| t + |v| (1 + k σ_v)(e_θ t + k σ_ω |ω| t²/2)
+(|e(a) − e(b)| ≤ |a − b|; saturation only shrinks differences). Summed over the queued arcs this
+is the start's uncertainty e_p (e_θ grows by k σ_ω |ω| dt per arc), and every bound holds for the
+worst case of that reachable set: a robot's distance less the radius, against the barrier of a
+start e_p nearer (d − e_p); the Z0 and D0 bounds likewise; the reciprocal projection plus the
+displacement's own spread. Gaussian ξ is unbounded, so this is a margin, not a certificate
+(k = 3 covers 99.7 % of each draw). Without noise the nominal arcs are exact and nothing changes.
+
 The filter is then stateful: call ``reset()`` when an episode starts (``evaluation.evaluate``
-does; an ``Estimator`` around it passes its own ``reset`` on). Inside an ``Estimator`` the filter
+does; an ``Estimator`` around it passes its own ``reset`` on), or ``reset(mask)`` with a boolean
+mask over the flattened robots whose episodes restart; an integer or an index array is refused
+(``reset(100)`` would restart robot row 100, not start 100 episodes). Inside an ``Estimator`` the filter
 sees the world from the target's frame; with the target at rest that is the world.
 
 **The robot's own reading, too** (``act(obs, readings=(d, α))``; an ``Estimator`` passes them, as
