@@ -96,16 +96,17 @@ forward (the queued arcs, saturated to (v̄, ω̄), from its current pose), and 
 above from that predicted pose, with the target and the other robots still taken fixed at their
 measured positions; the memory's odometry moves by the command actually applied. Blind to the
 delay, the filter checked a command's arc from a pose the robot would have left by the time it
-applied it: driving at random near a still robot d away, about one run in 200 at a delay of 2
-or 3 came nearer than min(d, d_hard), and two near robots closed in (tests). What another robot does over those m periods is not known, and the reciprocal rule
-(both robots keep to the line between them at the start of the period) holds only if neither
-moves meanwhile. So under a delay a robot within ``reciprocal`` of a robot it reads (the nearest,
-an angular neighbour) translates only at every (m + 1)-th instant of its episode, and may only
-turn on the spot at the others: when a slot instant comes, the commands queued by both are
-rotations, each stands where the other read it until the slot's commands apply, and the rule's
-argument holds as without delay. From a near pair with no translation queued (an episode's
-start) their distance cannot shrink. Other robots' motion is unseen for m + 1 periods, not one:
-``d_min`` and ``neighbours`` must cover what another robot closes in that time.
+applied it: driving at random near a still robot d away, about one run in 200 at a delay of 2 or
+3 came nearer than min(d, d_hard), and two near robots closed in (tests). What another robot
+does over those m periods is not known, and the reciprocal rule (both robots keep to the line
+between them at the start of the period) holds only if neither moves meanwhile. So under a delay
+a robot within ``reciprocal`` of a robot it reads (the nearest, an angular neighbour) translates
+only at every (m + 1)-th instant of its episode, and may only turn on the spot at the others:
+when a slot instant comes, the commands queued by both are rotations, each stands where the
+other read it until the slot's commands apply, and the rule's argument holds as without delay.
+From a near pair with no translation queued (an episode's start) their distance cannot shrink.
+Other robots' motion is unseen for m + 1 periods, not one: ``d_min`` and ``neighbours`` must
+cover what another robot closes in that time.
 
 **Actuation noise** (``sigma_v``, ``sigma_omega``: the relative σ of the robot's own actuators, from
 ``inner_config.actuator_noise`` unless given; ``noise_k`` = k, the bound in σ, default 3). Known
