@@ -618,14 +618,15 @@ def test_under_delay_a_still_robot_is_approached_through_the_barrier_never_past_
 @settings(max_examples=400, deadline=None)
 @example(d=0.0955, b1=-0.848, dh=1.446, delay=3, seed=2454782792, hold=False)  # blind: 73 mm nearer
 @example(d=0.0893, b1=-1.768, dh=2.804, delay=2, seed=152221564, hold=False)   # blind: 27 mm nearer
+@example(d=0.0501, b1=-1.421, dh=-0.075, delay=3, seed=1784230430, hold=True)  # translating at every instant: 16 mm
 @given(d=st.floats(0.02, 0.099), b1=st.floats(-np.pi, np.pi), dh=st.floats(-np.pi, np.pi),
        delay=st.integers(0, 3), seed=st.integers(0, 2 ** 32 - 1), hold=st.booleans())
 def test_two_near_robots_under_delay_never_come_nearer(d, b1, dh, delay, seed, hold):
     # both robots filtered, their commands out of the delay queue (empty at the start, as in an
     # episode), random inner actions (held for the run or new each instant): while the commands
     # applied were issued with the two inside `reciprocal`, their distance never shrinks. Blind to
-    # the delay about 2 % of such runs came nearer; predicting its own queue but translating at
-    # every instant, a robot still did now and then (the other's queue is not known to it)
+    # the delay about 1 % of such runs came nearer; predicting its own queue but translating at
+    # every instant, about one in 1,000 did (the other's queue is not known to it): the examples
     p = np.array([[0.0, 0.0, 0.0], [d * np.cos(b1), d * np.sin(b1), dh]])
     flt = SafetyFilter(PerRobot(0.0, 0.0, layout_for(CFG).dim), CFG, neighbours=0.0, remember=0.0, delay=delay)
     acts = np.random.default_rng(seed).uniform([-3.0, -5.0], [3.0, 5.0], (1 if hold else 3 * (delay + 1), 2, 2))
