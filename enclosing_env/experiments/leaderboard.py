@@ -26,11 +26,15 @@ from . import protocol
 from .results import safe_success
 from .scoring import performance_profile, probability_of_improvement
 
-#: The published rows: (ENTRY, --wrap, --wrap-params) — every registered controller bare, the
-#: strongest scripted laws (chosen on validation: docs/protocol.md) with the filter and with
-#: estimator and filter, the ceccarelli variant whose visibility covers the n = 5 chord, and each
-#: committed learned model (three training seeds) bare, with the filter, and with both.
-STRONG_SCRIPTED = ("hybrid_smooth", "moving_target")
+#: The published rows: (ENTRY, --wrap, --wrap-params) — every built-in controller bare (the
+#: ceccarelli variant included), the strongest scripted laws with the filter and with estimator
+#: and filter, and each committed learned model (three training seeds) bare, with the filter, and
+#: with both.
+#: The three scripted laws with the highest IQM safe success with both components on the
+#: validation split (docs/leaderboard/validation.md: 77, 62 and 56 %; cyclic_pursuit 42 %).
+STRONG_SCRIPTED = ("hybrid_smooth", "hybrid_safe", "moving_target")
+#: The estimator's orbit speed-up is off around a scripted law: on validation it never helped one
+#: (moving_target 56 % with it off, 25 % on; hybrid_smooth 77 / 76 %; hybrid_safe 62 / 64 %).
 SCRIPTED_ESTIMATOR = {"estimator": {"speedup": 1.0}}
 LEARNED = ("baselines/models/ppo_world",)
 
@@ -39,7 +43,6 @@ def rows() -> list[tuple[str, str, str | None]]:
     from ..policies.registry import BUILTIN_POLICIES
 
     out: list[tuple[str, str, str | None]] = [(p, "none", None) for p in BUILTIN_POLICIES]
-    out.append(("ceccarelli_wide", "none", None))
     for p in STRONG_SCRIPTED:
         out += [(p, "safety_filter", None), (p, "estimator,safety_filter", _json(SCRIPTED_ESTIMATOR))]
     for m in LEARNED:
