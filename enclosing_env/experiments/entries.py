@@ -12,10 +12,10 @@ they nest one way only, so the order they are named in does not matter:
                    controller (and the filter) sees and turns its action into the real command
 =================  ===========================================================================
 
-An entry has one *run* per training seed (one for a scripted law); a run has ``config(task)``
-(the task's world as the run observes it: the observation groups its controller and components
-read) and ``build(config)`` (the policy). Runs are plain picklable records: they travel to Ray
-and pool workers and are rebuilt there.
+An entry has one *run* per training seed (one for a scripted law); a run's ``build(task)`` gives
+the policy and the configuration to evaluate it in (the task's world with the observation groups
+its controller and components read). Runs are plain picklable records: they travel to Ray and
+pool workers and are rebuilt there.
 """
 
 from __future__ import annotations
@@ -106,9 +106,6 @@ class ScriptedRun:
     spec: str
     composition: Composition = ()
     seed: int | None = None
-
-    def config(self, task: Task) -> EnclosingConfig:
-        return self._built(task.config())[1]
 
     def build(self, task: Task) -> tuple[Any, EnclosingConfig]:
         """The policy for ``task`` and the configuration to evaluate it in."""
