@@ -83,20 +83,24 @@ def _seeds(doc: Mapping[str, Any]) -> str:
 
 
 def headline(docs: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
-    """The headline table, best IQM safe success first."""
+    """The headline table, best IQM safe success first. The IQM drops the lowest quarter of the
+    (run, task) scores, so the last column counts the tasks on which the entry never succeeded
+    safely: an entry can top the IQM and still fail a few tasks outright."""
     order = sorted(docs, key=lambda nd: -nd[1]["aggregate"]["iqm_safe_success_all"]["value"])
     has_novel = any("iqm_safe_success_test_only" in d["aggregate"] for _, d in docs)
     head = ["entry", "training seeds", "IQM safe success (%)"]
     if has_novel:
         head.append("… test-only tasks (%)")
-    head += ["IQM success (%)", "median convergence (s)"]
+    head += ["IQM success (%)", "median convergence (s)", "tasks at 0 % safe"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, d in order:
         a = d["aggregate"]
         cells = [f"`{d['entry']['name']}`", _seeds(d), _iv(a["iqm_safe_success_all"], ".0f", 100)]
         if has_novel:
             cells.append(_iv(a.get("iqm_safe_success_test_only"), ".0f", 100))
-        cells += [_iv(a["iqm_success_all"], ".0f", 100), _iv(a["convergence_time_median"], ".1f")]
+        zero = sum(v["summary"]["safe_success"]["k"] == 0 for v in d["tasks"].values())
+        cells += [_iv(a["iqm_success_all"], ".0f", 100), _iv(a["convergence_time_median"], ".1f"),
+                  f"{zero} of {len(d['tasks'])}"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 

@@ -145,7 +145,7 @@ def build(entry: Mapping[str, Any], training: Mapping[str, Any] | None, split: s
 def write(doc: Mapping[str, Any], path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(doc, indent=1, sort_keys=False) + "\n")
+    p.write_text(json.dumps(doc, separators=(",", ":")) + "\n")  # compact: per-episode columns are long
     return p
 
 
