@@ -102,6 +102,7 @@ class EnclosingTorchRLEnv(EnvBase):
             raise ValueError(f"split={split!r} is invalid: must be one of {SPLITS}")
         super().__init__(device=device, batch_size=torch.Size([int(B)]))
         self.config = vec_config(config, preset, **fields)
+        self._plan = core_step.make_plan(self.config)
         self.B, self.n = int(B), self.config.n_agents
         self.split = split
         self.info = bool(info)
@@ -169,7 +170,7 @@ class EnclosingTorchRLEnv(EnvBase):
             mask = tensordict.get("_reset").reshape(self.B).cpu().numpy().astype(bool)
         if self.world is None or mask is None or mask.all():
             ids = self._episodes(self.B)
-            self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids)
+            self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, plan=self._plan)
             self.elapsed[:] = 0
             self.clip_count[:] = 0
             self._obs, self._goal, self._team = first.obs, first.goal, first.team
@@ -183,7 +184,7 @@ class EnclosingTorchRLEnv(EnvBase):
             raise NotImplementedError("partial resets are not supported with a moving target (its motion is "
                                       "parametrised by the batch's time): reset every environment at once")
         ids = self._episodes(len(rows))
-        new, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids)
+        new, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, plan=self._plan)
         old = self.world
         s, k = old.steps, self.config.substeps
         fail_step = np.where(new.fail_step > 0, new.fail_step + s * k, new.fail_step)
@@ -208,7 +209,7 @@ class EnclosingTorchRLEnv(EnvBase):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite")
         physical, pre = self._scaler.to_physical(a)
-        self.world, res = core_step.step(self.config, self.world, physical)
+        self.world, res = core_step.step(self.config, self.world, physical, self._plan)
         clipped = res.clipped if pre is None else res.clipped | pre
         self.clip_count += clipped
         self.elapsed += 1

@@ -93,21 +93,24 @@ def test_threads_give_the_serial_bits(preset, B):
 def test_sliced_fused_step_is_the_whole_batch_step():
     """The sliced path itself (not only through BatchSim): every output equal to the serial one."""
     from enclosing_env.core import step as core_step
+    from enclosing_env.core.sensing import sense_rows
 
     config = EnclosingConfig(obs_mode="rl_nn", dt=0.1, obs_extras=("nearest", "neighbours"))
     sim = BatchSim(config, 257)
     sim.reset(seed=2)
     actions = np.random.default_rng(5).uniform(-1, 1, (257, config.n_agents, 2)) * [4.0, 3.0]
-    P = core_step.plan(config)
+    P = sim.plan
     assert P.fused
+    x = core_step.FusedInputs(sim.world.robots, actions, P.bound3, sim.world.last_d)
     whole = core_step._fused_outputs(P, 257, config.n_agents)
-    core_step._fused_kernel(sim.world.robots, actions, P.bound3, sim.world.last_d, P.params, P.options, P.weights,
-                            *whole)
-    sliced = core_step._fused_sliced(P, sim.world, actions, P.bound3, 257, config.n_agents, 3)
+    core_step._fused_kernel(x, P.params, whole)
+    sliced = core_step._fused_sliced(P, x, 3)
 
-    def results(out):  # what a step exposes (the planes' scratch rows are the kernel's own)
-        robots, applied, FF, Bo, I, *rest = out
-        return [robots, applied, FF, Bo[:6], I[:3], *rest]
+    def results(out):  # what a step exposes (the sense rows' scratch is the kernel's own)
+        r = sense_rows(out.sense_f, out.sense_b, out.sense_i)
+        scratch = {"member", "order", "work", "hops", "queue", "nearest_idx"}
+        exposed = [getattr(r, f) for f in r._fields if f not in scratch]
+        return [getattr(out, f) for f in out._fields if not f.startswith("sense_")] + exposed
 
     assert all(a.shape == b.shape and a.tobytes() == b.tobytes() for a, b in zip(results(whole), results(sliced)))
 

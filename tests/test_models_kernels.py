@@ -7,7 +7,14 @@ import pytest
 
 from enclosing_env.core.models.actuators import ActuatorNoise, delay_commands, draw_bounds, perturb
 from enclosing_env.core.models.sensors import SensorNoise, add_noise, hold
-from enclosing_env.core.models.target import TargetMotion, advance_target, escape_direction, init_target
+from enclosing_env.core.models.target import (
+    Evaders,
+    TargetMotion,
+    advance_target,
+    escape_direction,
+    init_target,
+    physics_instants,
+)
 from enclosing_env.core.sensing import sense
 
 
@@ -106,7 +113,8 @@ def test_advance_target_matches_the_reference(motion, k, n):
         incr = rng.normal(size=(B, k)) if motion.needs_draws else None
         robots = tgt.pos[None, :, None, :] + rng.normal(size=(k, B, n, 2)) * 2.5
         present = rng.random((k, B, n)) < 0.9
-        traj, new = advance_target(motion, tgt, h, k, dt, incr, robots, present, 3.0, step * dt, (step + 1) * dt)
+        traj, new = advance_target(motion, tgt, physics_instants(h, k, step * dt, (step + 1) * dt), h, incr,
+                                   Evaders(robots, present), 3.0)
         rt, rv, rp = _advance_reference(motion, tgt, h, k, dt, incr, robots, present, 3.0, step * dt)
         np.testing.assert_allclose(traj, rt, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(new.pos, traj[-1])
@@ -120,7 +128,7 @@ def test_evasive_target_needs_robots():
     motion = TargetMotion(kind="evasive", speed=0.5)
     tgt = init_target(motion, (0.0, 0.0), np.zeros(2))
     with pytest.raises(ValueError, match="robots"):
-        advance_target(motion, tgt, 0.1, 1, 0.1)
+        advance_target(motion, tgt, physics_instants(0.1, 1, 0.0, 0.1), 0.1)
 
 
 def _noise_reference(noise, m, xi, R, r0, sr):

@@ -143,7 +143,7 @@ def test_parallel_reward_is_the_serial_one(threads):
 
 def test_inline_functions_give_the_batch_results():
     """The per-robot functions a fused step calls: the same bits as the batch functions."""
-    from enclosing_env.core.reward import _robot_reward, _total, _weight_vector
+    from enclosing_env.core.reward import RewardInputs, _robot_reward, _total, _weight_vector, reward_params
 
     cfg = EnclosingConfig(n_agents=4)
     rng = np.random.default_rng(5)
@@ -154,10 +154,10 @@ def test_inline_functions_give_the_batch_results():
         tot = total_reward(comps, w)
         for b in range(3):
             for i in range(4):
-                r = _robot_reward(m.y_e[b, i], m.theta_e[b, i], m.in_range[b, i], m.sep.has_neighbour[b, i],
-                                  m.sep.psi_minus[b, i], m.sep.psi_plus[b, i], m.in_d0[b, i], m.d[b, i],
-                                  d_prev[b, i], v[b, i], m.nearest.flag[b, i], m.nearest.dist[b, i], 4.0, True,
-                                  cfg.R, cfg.r0, cfg.v_max * cfg.dt, cfg.reward_weights.speed_ref)
+                x = RewardInputs(m.y_e[b, i], m.theta_e[b, i], m.in_range[b, i], m.sep.has_neighbour[b, i],
+                                 m.sep.psi_minus[b, i], m.sep.psi_plus[b, i], m.in_d0[b, i], m.d[b, i],
+                                 d_prev[b, i], v[b, i], m.nearest.flag[b, i], m.nearest.dist[b, i])
+                r = _robot_reward(x, 4.0, True, reward_params(cfg))
                 assert len(r) == len(REWARD_COMPONENTS)
                 np.testing.assert_array_equal(np.array(r), comps.stack[:, b, i])
                 assert _total(r, _weight_vector(w)) == tot[b, i]

@@ -93,29 +93,16 @@ def _clip(a: float, low: float, high: float) -> float:
 
 
 @kernel
-def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(a clipped to [low, high] (L, B, n, c), whether any component changed (L, B, n)); the
-    inputs' size-1 axes broadcast."""
-    L = _size(a.shape[0], low.shape[0], high.shape[0])
-    B = _size(a.shape[1], low.shape[1], high.shape[1])
-    n = _size(a.shape[2], low.shape[2], high.shape[2])
-    c = _size(a.shape[3], low.shape[3], high.shape[3])
-    out = np.empty((L, B, n, c))
-    clipped = np.empty((L, B, n), dtype=np.bool_)
-    for b in prange(B):
-        for ell in range(L):
-            for i in range(n):
-                hit = False
-                for q in range(c):
-                    x = a[_at(ell, a.shape[0]), _at(b, a.shape[1]), _at(i, a.shape[2]), _at(q, a.shape[3])]
-                    lo = low[_at(ell, low.shape[0]), _at(b, low.shape[1]), _at(i, low.shape[2]), _at(q, low.shape[3])]
-                    hi = high[_at(ell, high.shape[0]), _at(b, high.shape[1]), _at(i, high.shape[2]),
-                              _at(q, high.shape[3])]
-                    y = _clip(x, lo, hi)
-                    out[ell, b, i, q] = y
-                    hit |= y != x
-                clipped[ell, b, i] = hit
-    return out, clipped
+def _saturate_kernel(a: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray, clipped: np.ndarray) -> None:
+    """Each row of commands a (M, c) clipped to [low, high] (M, c) into out; clipped (M,): whether
+    any component of the row changed."""
+    for r in prange(a.shape[0]):
+        hit = False
+        for q in range(a.shape[1]):
+            y = _clip(a[r, q], low[r, q], high[r, q])
+            out[r, q] = y
+            hit |= y != a[r, q]
+        clipped[r] = hit
 
 
 def saturate(actions: np.ndarray, v_max: float, omega_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -129,15 +116,17 @@ def saturate(actions: np.ndarray, v_max: float, omega_max: float) -> tuple[np.nd
 
 def saturate_to(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``saturate`` with precomputed bounds (the step loop reuses them), broadcasting like
-    ``np.minimum(np.maximum(actions, low), high)``."""
+    ``np.minimum(np.maximum(actions, low), high)``; the mask has the shape without the last axis."""
     a, lo, hi = _f64(actions), _f64(low), _f64(high)
-    nd = max(a.ndim, lo.ndim, hi.ndim)
-    if nd > 4:  # more than three leading axes (no caller does this): fold them into one
-        shape = np.broadcast_shapes(a.shape, lo.shape, hi.shape)
-        out, clipped = _saturate_kernel(*(np.broadcast_to(x, shape).reshape((-1,) + shape[-3:]) for x in (a, lo, hi)))
-        return out.reshape(shape), clipped.reshape(shape[:-1])
-    out, clipped = _saturate_kernel(_lead(a, 4), _lead(lo, 4), _lead(hi, 4))
-    return out[_ZEROS[4 - nd]], clipped[_ZEROS[4 - nd]]
+    shape = np.broadcast_shapes(a.shape, lo.shape, hi.shape)
+    out, clipped = np.empty(shape), np.empty(shape[:-1], dtype=np.bool_)
+    _saturate_kernel(_rows(a, shape), _rows(lo, shape), _rows(hi, shape), _rows(out, shape), clipped.reshape(-1))
+    return out, clipped
+
+
+def _rows(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``x`` broadcast to ``shape``, as rows (M, shape[-1]) (a copy where it is broadcast)."""
+    return (x if x.shape == shape else np.broadcast_to(x, shape)).reshape(-1, shape[-1])
 
 
 # ------------------------------------------------------------------ the arc

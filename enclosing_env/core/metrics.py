@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -62,15 +63,34 @@ def _formation_holds(e_psi: float, e_y: float, e_theta: float, all_in_range: boo
     return all_in_range and e_psi < tol and e_y < tol and e_theta < tol
 
 
+class TeamParams(NamedTuple):
+    """What the team's metrics need of the configuration."""
+
+    n_agents: int
+    tol: float          # the formation-holds tolerance
+    tol_fine: float     # ... and the fine one
+
+
+class TeamInputs(NamedTuple):
+    """The measurements the team's metrics read, rows (n,) of one environment or (B, n)
+    (``sensing.SenseRows`` has the same fields and serves as well)."""
+
+    psi_minus: np.ndarray
+    has_neighbour: np.ndarray
+    in_range: np.ndarray
+    y_e: np.ndarray
+    theta_e: np.ndarray
+
+
 @inline
-def _team_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, y_e: np.ndarray, theta_e: np.ndarray,
-              alive: np.ndarray, masked: bool, n_agents: int, tol: float,
-              tol_fine: float) -> tuple[float, float, float, bool, bool, bool]:
+def _team_row(m: TeamInputs, alive: np.ndarray, masked: bool,
+              p: TeamParams) -> tuple[float, float, float, bool, bool, bool]:
     """(e_ψ, e_y, e_θ, all in range, holds at tol, holds at tol_fine) of one environment.
 
     ``masked``: over the alive robots only, e_ψ against 2π/n_alive, "all in range" meaning every
     alive robot (and at least one alive); else over every robot against 2π/n_agents.
     """
+    psi_minus, has, in_range, y_e, theta_e = m.psi_minus, m.has_neighbour, m.in_range, m.y_e, m.theta_e
     n = psi_minus.shape[0]
     e_y = 0.0
     e_theta = 0.0
@@ -86,10 +106,10 @@ def _team_row(psi_minus: np.ndarray, has: np.ndarray, in_range: np.ndarray, y_e:
         spacing = TWO_PI / max(n_alive, 1)
         all_in = all_in and n_alive > 0
     else:
-        spacing = TWO_PI / n_agents
+        spacing = TWO_PI / p.n_agents
     e_psi = _spacing_error_row(psi_minus, has, in_range, alive, masked, spacing)
-    return (e_psi, e_y, e_theta, all_in, _formation_holds(e_psi, e_y, e_theta, all_in, tol),
-            _formation_holds(e_psi, e_y, e_theta, all_in, tol_fine))
+    return (e_psi, e_y, e_theta, all_in, _formation_holds(e_psi, e_y, e_theta, all_in, p.tol),
+            _formation_holds(e_psi, e_y, e_theta, all_in, p.tol_fine))
 
 
 @kernel
@@ -108,9 +128,8 @@ def _formation_holds_kernel(e_psi, e_y, e_theta, all_in_range, tol, out):  # pra
 
 
 @kernel
-def _team_kernel(psi_minus, has, in_range, y_e, theta_e, alive, masked, n_agents, tol,
-                 tol_fine):  # pragma: no cover - compiled
-    B = psi_minus.shape[0]
+def _team_kernel(m, alive, masked, p):  # pragma: no cover - compiled
+    B = m.psi_minus.shape[0]
     if masked:  # the alive variant only when someone has failed somewhere in the batch
         masked = False
         for b in range(B):
@@ -120,9 +139,8 @@ def _team_kernel(psi_minus, has, in_range, y_e, theta_e, alive, masked, n_agents
     F = np.empty((3, B))
     Bo = np.empty((3, B), dtype=np.bool_)
     for b in prange(B):
-        F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(
-            psi_minus[b], has[b], in_range[b], y_e[b], theta_e[b], alive[pick(b, masked)], masked, n_agents,
-            tol, tol_fine)
+        rows = TeamInputs(m.psi_minus[b], m.has_neighbour[b], m.in_range[b], m.y_e[b], m.theta_e[b])
+        F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(rows, alive[pick(b, masked)], masked, p)
     return F, Bo
 
 
@@ -282,9 +300,9 @@ def team_metrics(m: Measurements, pos: np.ndarray, n_agents: int, tol: float,
     """
     md = min_pairwise_distance(pos) if min_distance is None else min_distance
     sep = m.sep
-    F, Bo = _team_kernel(sep.psi_minus, sep.has_neighbour, m.in_range, m.y_e, m.theta_e,
-                         _NO_MASK if alive is None else alive, alive is not None, int(n_agents), float(tol),
-                         float(tol_fine))
+    F, Bo = _team_kernel(TeamInputs(sep.psi_minus, sep.has_neighbour, m.in_range, m.y_e, m.theta_e),
+                         _NO_MASK if alive is None else alive, alive is not None,
+                         TeamParams(int(n_agents), float(tol), float(tol_fine)))
     return TeamMetrics(F[0], F[1], F[2], Bo[0], Bo[1], Bo[2], md)
 
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -139,14 +139,35 @@ _RAW, _RL = len(RAW_FIELDS), len(RL_FIELDS)
 _PSI_CAP = np.float32(2 * np.pi)  # float32 rounding can lift a value just below 2π onto it
 
 
+class ObsInputs(NamedTuple):
+    """What a robot observes: one robot's values in ``_robot_obs``, (B, n) arrays in
+    ``_obs_kernel``'s arguments. The nearest robot's fields are read in mode "rl_nn" only."""
+
+    in_range: bool
+    sensed: bool
+    d: float
+    alpha: float
+    has_neighbour: bool
+    psi_minus: float
+    psi_plus: float
+    relay: bool
+    relay_dist: float
+    relay_bearing: float
+    nn_flag: bool
+    nn_dist: float
+    nn_bearing: float
+
+
 @inline
-def _rl_features(sensed: bool, d: float, alpha: float, has: bool, psi_minus: float, psi_plus: float,
-                 relay: bool, relay_bearing: float, R: float):
-    """The RL_FIELDS of one robot (a 14-tuple), from its raw observation's values (float32 in
-    the observation, hence computed here from those): y_e, θ_e from (d, α) as
-    ``sensing.orbit_errors``; unavailable values are 0."""
+def _rl_features(x: ObsInputs, R: float):
+    """The RL_FIELDS of one robot (a 14-tuple) from its raw observation's values (float32 in the
+    observation, hence computed here from those): y_e, θ_e from (d, α) as
+    ``sensing.orbit_errors``; unavailable values are 0. Reads neither the flags of range nor
+    the relay's distance nor the nearest robot."""
+    sensed, d, alpha = x.sensed, x.d, x.alpha
     y_e, th_e = _orbit_error(d, alpha, R) if sensed else (0.0, 0.0)
-    dpsi = psi_minus - psi_plus if has else 0.0
+    dpsi = x.psi_minus - x.psi_plus if x.has_neighbour else 0.0
+    relay, relay_bearing = x.relay, x.relay_bearing
     return (
         _clip(y_e / R, -1.0, 1.0), _clip(y_e / FINE_SCALE, -1.0, 1.0),
         np.sin(th_e) if sensed else 0.0, np.cos(th_e) if sensed else 0.0,
@@ -161,48 +182,55 @@ def _rl_features(sensed: bool, d: float, alpha: float, has: bool, psi_minus: flo
 
 
 @inline
-def _robot_obs(o: np.ndarray, mode: int, R: float, in_range: bool, sensed: bool, d: float, alpha: float,
-               has: bool, psi_minus: float, psi_plus: float, relay: bool, relay_dist: float, relay_bearing: float,
-               nn_flag: bool, nn_dist: float, nn_bearing: float) -> None:
+def _raw_reading(o: np.ndarray) -> ObsInputs:
+    """The raw fields of an observation row (float32), widened exactly to float64."""
+    f64 = np.float64
+    return ObsInputs(o[0] > 0, o[1] > 0, f64(o[2]), f64(o[3]), o[4] > 0, f64(o[5]), f64(o[6]), o[7] > 0, f64(o[8]),
+                     f64(o[9]), False, 0.0, 0.0)
+
+
+@inline
+def _robot_obs(o: np.ndarray, mode: int, R: float, x: ObsInputs) -> None:
     """One robot's observation into ``o`` (float32, the mode's width or more: the rest is left)."""
     f32 = np.float32
-    o[0] = f32(1.0 if in_range else 0.0)
+    sensed, relay = x.sensed, x.relay
+    o[0] = f32(1.0 if x.in_range else 0.0)
     o[1] = f32(1.0 if sensed else 0.0)
-    o[2] = f32(d if sensed else 0.0)
-    o[3] = f32(alpha if sensed else 0.0)
-    o[4] = f32(1.0 if has else 0.0)
-    o[5] = f32(psi_minus)
-    o[6] = f32(psi_plus)
+    o[2] = f32(x.d if sensed else 0.0)
+    o[3] = f32(x.alpha if sensed else 0.0)
+    o[4] = f32(1.0 if x.has_neighbour else 0.0)
+    o[5] = f32(x.psi_minus)
+    o[6] = f32(x.psi_plus)
     o[7] = f32(1.0 if relay else 0.0)
-    o[8] = f32(relay_dist)  # 0 when not relaying (Relay's convention)
-    o[9] = f32(relay_bearing)
+    o[8] = f32(x.relay_dist)  # 0 when not relaying (Relay's convention)
+    o[9] = f32(x.relay_bearing)
     if mode == 1:
-        o[10] = f32(np.sin(alpha) if sensed else 0.0)
-        o[11] = f32(np.cos(alpha) if sensed else 0.0)
-        o[12] = f32(np.sin(relay_bearing) if relay else 0.0)
-        o[13] = f32(np.cos(relay_bearing) if relay else 0.0)
+        o[10] = f32(np.sin(x.alpha) if sensed else 0.0)
+        o[11] = f32(np.cos(x.alpha) if sensed else 0.0)
+        o[12] = f32(np.sin(x.relay_bearing) if relay else 0.0)
+        o[13] = f32(np.cos(x.relay_bearing) if relay else 0.0)
     elif mode >= 2:
-        f64 = np.float64  # the float32 readings, widened exactly
-        feats = _rl_features(sensed, f64(o[2]), f64(o[3]), has, f64(o[5]), f64(o[6]), relay, f64(o[9]), R)
+        feats = _rl_features(_raw_reading(o), R)  # from the float32 readings, as a robot computes them
         for k in range(14):
             o[10 + k] = f32(feats[k])
         if mode == 3:
-            o[24] = f32(_fmin(nn_dist / NN_SCALE, 1.0) if nn_flag else 1.0)
-            o[25] = f32(np.sin(nn_bearing) if nn_flag else 0.0)
-            o[26] = f32(np.cos(nn_bearing) if nn_flag else 0.0)
+            o[24] = f32(_fmin(x.nn_dist / NN_SCALE, 1.0) if x.nn_flag else 1.0)
+            o[25] = f32(np.sin(x.nn_bearing) if x.nn_flag else 0.0)
+            o[26] = f32(np.cos(x.nn_bearing) if x.nn_flag else 0.0)
     o[5] = _fmin(o[5], _PSI_CAP)
     o[6] = _fmin(o[6], _PSI_CAP)
 
 
 @kernel
-def _obs_kernel(mode, R, in_range, sensed, d, alpha, has, psi_minus, psi_plus, relay, relay_dist, relay_bearing,
-                nn_flag, nn_dist, nn_bearing, out):
-    B, n = d.shape
+def _obs_kernel(mode, R, m, out):
+    """out (B, n, width): every robot's observation from the (B, n) arrays of ``m`` (ObsInputs)."""
+    B, n = m.d.shape
     for b in prange(B):
         for i in range(n):
-            _robot_obs(out[b, i], mode, R, in_range[b, i], sensed[b, i], d[b, i], alpha[b, i], has[b, i],
-                       psi_minus[b, i], psi_plus[b, i], relay[b, i], relay_dist[b, i], relay_bearing[b, i],
-                       nn_flag[b, i], nn_dist[b, i], nn_bearing[b, i])
+            x = ObsInputs(m.in_range[b, i], m.sensed[b, i], m.d[b, i], m.alpha[b, i], m.has_neighbour[b, i],
+                          m.psi_minus[b, i], m.psi_plus[b, i], m.relay[b, i], m.relay_dist[b, i],
+                          m.relay_bearing[b, i], m.nn_flag[b, i], m.nn_dist[b, i], m.nn_bearing[b, i])
+            _robot_obs(out[b, i], mode, R, x)
 
 
 def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0, pad: int = 0) -> np.ndarray:
@@ -221,8 +249,9 @@ def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0, pa
         nn_flag, nn_dist, nn_bearing = m.in_range, m.d, m.d
     else:
         nn_flag, nn_dist, nn_bearing = nn.flag, nn.dist, nn.bearing
-    _obs_kernel(mode, float(R), m.in_range, m.target_sensed, m.d, m.alpha, sep.has_neighbour, sep.psi_minus,
-                sep.psi_plus, rl.flag, rl.dist, rl.bearing, nn_flag, nn_dist, nn_bearing, obs)
+    _obs_kernel(mode, float(R), ObsInputs(m.in_range, m.target_sensed, m.d, m.alpha, sep.has_neighbour, sep.psi_minus,
+                                          sep.psi_plus, rl.flag, rl.dist, rl.bearing, nn_flag, nn_dist, nn_bearing),
+                obs)
     return obs
 
 
@@ -230,9 +259,7 @@ def build_observation(m: Measurements, obs_mode: str = "raw", R: float = 1.0, pa
 def _rl_kernel(raw, R, out):
     M = raw.shape[0]
     for b in prange(M):
-        r = raw[b]
-        f64 = np.float64
-        feats = _rl_features(r[1] > 0, f64(r[2]), f64(r[3]), r[4] > 0, f64(r[5]), f64(r[6]), r[7] > 0, f64(r[9]), R)
+        feats = _rl_features(_raw_reading(raw[b]), R)
         for k in range(14):
             out[b, k] = feats[k]
 

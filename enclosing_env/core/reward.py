@@ -28,11 +28,12 @@ gradient near the orbit; without the speed floor, policies learn to park on the 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from .config import EnclosingConfig, RewardWeights
-from .dynamics import _fmax, _fmin
+from .dynamics import _clip, _fmin
 from .jit import PI, TWO_PI, inline, kernel, prange
 from .sensing import Measurements
 
@@ -43,56 +44,78 @@ FINE = 0.1  # about twice the success tolerance (baselines/README.md)
 PROX_FAR, PROX_SPAN = 0.3, 0.25  # proximity penalty: 0 beyond 0.3 m, −1 at 0.05 m and closer
 
 
-# The components of one robot, each −min(x/s, 1) written as max(x/(−s), −1) (negation is exact)
-# and −b as (−1.0 if b else −0.0): the bits of the formulas above.
 @inline
 def _psi_minus_eff(has: bool, psi_minus: float) -> float:
     """ψ⁻ for metrics: the gap behind, or the whole circle 2π for a robot alone in range."""
     return psi_minus if has else TWO_PI
 
 
+class RewardParams(NamedTuple):
+    """What the reward needs of the configuration."""
+
+    n_agents: int
+    R: float
+    r0: float
+    closing_scale: float    # v̄·dt: the progress term's scale
+    speed_ref: float        # the speed floor's reference speed
+
+
+class RewardInputs(NamedTuple):
+    """What a robot's reward reads: one robot's values in ``_robot_reward``, (B, n) arrays in
+    ``_reward_kernel``'s arguments."""
+
+    y_e: float
+    theta_e: float
+    in_range: bool
+    has_neighbour: bool
+    psi_minus: float
+    psi_plus: float
+    in_d0: bool
+    d: float
+    d_prev: float           # d_i0 one step earlier
+    v: float                # the applied forward speed
+    nn_flag: bool           # a nearest robot is sensed (False without that measurement)
+    nn_dist: float
+
+
 @inline
-def _robot_reward(y_e: float, theta_e: float, in_range: bool, has: bool, psi_minus: float, psi_plus: float,
-                  in_d0: bool, d: float, d_prev: float, v: float, nn_flag: bool, nn_dist: float, n_team: float,
-                  scalar_n: bool, R: float, r0: float, closing_scale: float, speed_ref: float):
+def _robot_reward(x: RewardInputs, n_team: float, scalar_n: bool, p: RewardParams):
     """The REWARD_COMPONENTS of one robot, in that order (a 12-tuple). ``n_team``: the team size
-    (the config's n with ``scalar_n``, where n = 1 means no spacing term; else n_alive);
-    ``closing_scale`` = v̄·dt; without the nearest-robot measurement pass ``nn_flag`` False."""
-    ay, ath = abs(y_e), abs(theta_e)
+    (the config's n with ``scalar_n``, where n = 1 means no spacing term; else n_alive)."""
+    ay, ath = abs(x.y_e), abs(x.theta_e)
     out_val = -1.0 if n_team > 1 else 0.0  # out of range: no spacing to speak of for a robot alone
     if scalar_n and n_team == 1:
         spacing = 0.0
-    elif in_range:
-        spacing = _fmax(abs(_psi_minus_eff(has, psi_minus) - TWO_PI / n_team) / -PI, -1.0)
+    elif x.in_range:
+        spacing = -_fmin(abs(_psi_minus_eff(x.has_neighbour, x.psi_minus) - TWO_PI / n_team) / PI, 1.0)
     else:
         spacing = out_val
-    adpsi = abs(psi_minus - psi_plus)
-    no_neighbour = 0.0 if in_range else out_val
-    was_out = d_prev > 2.0 * R
+    adpsi = abs(x.psi_minus - x.psi_plus)
+    no_neighbour = 0.0 if x.in_range else out_val
+    was_out = x.d_prev > 2.0 * p.R
     return (
-        _fmax(ay / -R, -1.0),                                                   # orbit
-        ath / -PI,                                                              # heading
+        -_fmin(ay / p.R, 1.0),                                                  # orbit
+        -ath / PI,                                                              # heading
         spacing,                                                                # spacing
-        _fmin(_fmax((d_prev - d) / closing_scale, -1.0), 1.0) if was_out else 0.0,  # progress
-        _fmax(adpsi / -PI, -1.0) if has else no_neighbour,                      # local_spacing
-        _fmax(ay / -FINE, -1.0),                                                # fine_orbit
-        _fmax(ath / -FINE, -1.0),                                               # fine_heading
-        _fmax(adpsi / -FINE, -1.0) if has else no_neighbour,                    # fine_spacing
-        -_fmin(_fmax(1.0 - v / speed_ref, 0.0), 1.0),                           # speed
-        -0.0 if (was_out or in_d0) else -1.0,                                   # exit
-        -_fmin(_fmax((PROX_FAR - nn_dist) / PROX_SPAN, 0.0), 1.0) if nn_flag else 0.0,  # proximity
-        -1.0 if d < r0 else -0.0,                                               # z0
+        _clip((x.d_prev - x.d) / p.closing_scale, -1.0, 1.0) if was_out else 0.0,  # progress
+        -_fmin(adpsi / PI, 1.0) if x.has_neighbour else no_neighbour,           # local_spacing
+        -_fmin(ay / FINE, 1.0),                                                 # fine_orbit
+        -_fmin(ath / FINE, 1.0),                                                # fine_heading
+        -_fmin(adpsi / FINE, 1.0) if x.has_neighbour else no_neighbour,         # fine_spacing
+        -_clip(1.0 - x.v / p.speed_ref, 0.0, 1.0),                              # speed
+        0.0 if (was_out or x.in_d0) else -1.0,                                  # exit
+        -_clip((PROX_FAR - x.nn_dist) / PROX_SPAN, 0.0, 1.0) if x.nn_flag else 0.0,  # proximity
+        -1.0 if x.d < p.r0 else 0.0,                                            # z0
     )
 
 
 @kernel
-def _reward_kernel(y_e, theta_e, in_range, has, psi_minus, psi_plus, in_d0, d, d_prev, v, nn_flag, nn_dist,
-                   use_nearest, alive, use_alive, n, R, r0, closing_scale, speed_ref, out):
-    """out (12, B, n): every robot's components (with ``use_alive``, failed robots get 0 and the
-    team is the alive robots)."""
-    B, N = d.shape
+def _reward_kernel(m, use_nearest, alive, use_alive, p, out):
+    """out (12, B, n): every robot's components from the (B, n) arrays of ``m`` (RewardInputs);
+    with ``use_alive``, failed robots get 0 and the team is the alive robots."""
+    B, N = m.d.shape
     for b in prange(B):
-        n_team = float(n)
+        n_team = float(p.n_agents)
         if use_alive:
             count = 0
             for i in range(N):
@@ -104,10 +127,10 @@ def _reward_kernel(y_e, theta_e, in_range, has, psi_minus, psi_plus, in_d0, d, d
                 for c in range(12):
                     out[c, b, i] = 0.0
                 continue
-            r = _robot_reward(y_e[b, i], theta_e[b, i], in_range[b, i], has[b, i], psi_minus[b, i],
-                              psi_plus[b, i], in_d0[b, i], d[b, i], d_prev[b, i], v[b, i],
-                              use_nearest and nn_flag[b, i], nn_dist[b, i], n_team, not use_alive, R, r0,
-                              closing_scale, speed_ref)
+            x = RewardInputs(m.y_e[b, i], m.theta_e[b, i], m.in_range[b, i], m.has_neighbour[b, i],
+                             m.psi_minus[b, i], m.psi_plus[b, i], m.in_d0[b, i], m.d[b, i], m.d_prev[b, i],
+                             m.v[b, i], use_nearest and m.nn_flag[b, i], m.nn_dist[b, i])
+            r = _robot_reward(x, n_team, not use_alive, p)
             for c in range(12):
                 out[c, b, i] = r[c]
 
@@ -128,6 +151,11 @@ def effective_psi_minus(m: Measurements) -> np.ndarray:
     return out
 
 
+def reward_params(config: EnclosingConfig) -> RewardParams:
+    return RewardParams(config.n_agents, float(config.R), float(config.r0), float(config.v_max * config.dt),
+                        float(config.reward_weights.speed_ref))
+
+
 def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
                       config: EnclosingConfig, alive: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """All components, each (B, n), in [−1, 1].
@@ -139,32 +167,21 @@ def reward_components(m: Measurements, d_prev: np.ndarray, v: np.ndarray,
     out = np.empty((len(REWARD_COMPONENTS), B, n))
     sep, nn = m.sep, m.nearest
     use_alive = alive is not None and not alive.all()
-    _reward_kernel(m.y_e, m.theta_e, m.in_range, sep.has_neighbour, sep.psi_minus, sep.psi_plus, m.in_d0, m.d,
-                   np.asarray(d_prev, np.float64), np.asarray(v, np.float64),
-                   m.in_range if nn is None else nn.flag, m.d if nn is None else nn.dist, nn is not None,
-                   alive if use_alive else m.in_range, use_alive, config.n_agents, config.R, config.r0,
-                   config.v_max * config.dt, config.reward_weights.speed_ref, out)
+    inputs = RewardInputs(m.y_e, m.theta_e, m.in_range, sep.has_neighbour, sep.psi_minus, sep.psi_plus, m.in_d0,
+                          m.d, np.asarray(d_prev, np.float64), np.asarray(v, np.float64),
+                          m.in_range if nn is None else nn.flag, m.d if nn is None else nn.dist)
+    _reward_kernel(inputs, nn is not None, alive if use_alive else m.in_range, use_alive, reward_params(config), out)
     return Components(out)
 
 
 @inline
-def _add_term(acc: float, c: float, w: float, first: bool) -> float:
-    """acc + w·c, the sum's next term: w·c is c itself when w = 1, and the first term is added to
-    0.0 as a zero-initialised sum did (which turns −0.0 into +0.0)."""
-    t = c if w == 1.0 else w * c
-    return t + 0.0 if first else acc + t
-
-
-@inline
 def _total(r, w: np.ndarray) -> float:
-    """Σ_k w_k·r_k over one robot's components ``r`` (a tuple or a vector, in the order of ``w``),
-    zero weights skipped (``_add_term``)."""
+    """Σ_k w_k·r_k over one robot's components ``r`` (a tuple or a vector, in the order of ``w``);
+    zero weights are skipped (only a speed-up: every component is finite)."""
     acc = 0.0
-    first = True
     for k in range(w.shape[0]):
         if w[k] != 0.0:
-            acc = _add_term(acc, r[k], w[k], first)
-            first = False
+            acc += w[k] * r[k]
     return acc
 
 
@@ -173,16 +190,13 @@ def _total_kernel(stack, w, out):
     """out (M,) = the weighted sum of the components ``stack`` (m, M) with weights w (m,):
     ``_total`` for every robot, term by term (so the inner loop runs along memory)."""
     m, M = stack.shape
-    first = True
+    for j in prange(M):
+        out[j] = 0.0
     for k in range(m):
         wk = w[k]
         if wk != 0.0:
             for j in prange(M):
-                out[j] = _add_term(out[j], stack[k, j], wk, first)
-            first = False
-    if first:
-        for j in prange(M):
-            out[j] = 0.0
+                out[j] += wk * stack[k, j]
 
 
 class Components(dict):

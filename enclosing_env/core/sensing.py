@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -242,10 +242,18 @@ def _stable_sort(order: np.ndarray, m: int, key: np.ndarray, work: np.ndarray) -
             order[a] = work[a]
 
 
+class SeparationRows(NamedTuple):
+    """Where ``_separation_row`` writes one environment's ψ± and neighbour relation (n each)."""
+
+    psi_minus: np.ndarray
+    psi_plus: np.ndarray
+    has: np.ndarray
+    nxt: np.ndarray
+    prv: np.ndarray
+
+
 @inline
-def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, psi_plus: np.ndarray,
-                    has: np.ndarray, nxt: np.ndarray, prv: np.ndarray, ang: np.ndarray, order: np.ndarray,
-                    work: np.ndarray) -> None:
+def _separation_row(phi: np.ndarray, member: np.ndarray, out: SeparationRows, scratch: tuple) -> None:
     """ψ⁻_i, ψ⁺_i, has-neighbour, N_i and P_i of one environment, among the robots with ``member``.
 
     The rays ang_i = φ_i mod 2π of the members, sorted (stably: ties by robot index), form runs
@@ -254,8 +262,10 @@ def _separation_row(phi: np.ndarray, member: np.ndarray, psi_minus: np.ndarray, 
     (cyclically) and ψ⁻_i = (ang_N − ang_i) mod 2π. With two runs or more, P_i is the last robot
     of the previous run and ψ⁺_i = (ang_i − ang_P) mod 2π; with one run (all on one ray) ψ⁺ = 0
     and P_i is the tie partner. Rows of non-members: 0, False, −1.
-    Scratch: ``ang`` (n floats), ``order``, ``work`` (n indices each).
+    ``scratch``: (ang (n floats), order, work (n indices each)).
     """
+    psi_minus, psi_plus, has, nxt, prv = out
+    ang, order, work = scratch
     n = phi.shape[0]
     m = 0
     for i in range(n):
@@ -308,8 +318,8 @@ def _separation_kernel(phi, member):  # pragma: no cover - compiled
     order = np.empty((B, n), dtype=np.int64)
     work = np.empty((B, n), dtype=np.int64)
     for b in prange(B):
-        _separation_row(phi[b], member[b], psi_minus[b], psi_plus[b], has[b], nxt[b], prv[b],
-                        ang[b], order[b], work[b])
+        _separation_row(phi[b], member[b], SeparationRows(psi_minus[b], psi_plus[b], has[b], nxt[b], prv[b]),
+                        (ang[b], order[b], work[b]))
     return psi_minus, psi_plus, has, nxt, prv
 
 
@@ -353,18 +363,28 @@ def _distance(q: np.ndarray, i: int, j: int) -> float:
     return np.hypot(q[j, 0] - q[i, 0], q[j, 1] - q[i, 1])
 
 
+class RelayRows(NamedTuple):
+    """Where ``_relay_row`` writes one environment's relays (n each)."""
+
+    flag: np.ndarray
+    idx: np.ndarray
+    dist: np.ndarray
+    bearing: np.ndarray
+
+
 @inline
 def _relay_row(q: np.ndarray, sensed: np.ndarray, member: np.ndarray, masked: bool, sensing_radius: float,
-               flag: np.ndarray, idx: np.ndarray, dist: np.ndarray, bearing: np.ndarray, hops: np.ndarray,
-               queue: np.ndarray) -> None:
+               out: RelayRows, scratch: tuple) -> None:
     """The relay of each robot of one environment that does not sense the target.
 
     Robots i, j sense each other when d_ij ≤ sensing radius (members only, if ``masked``). Hops
     h_j: 0 for the members that sense the target, else 1 + min over the sensed robots (a
     breadth-first search from them). A member i that does not sense the target follows the
     robot j it senses with h_j = h_i − 1 (the fewest hops); ties go to the nearest, then the
-    lowest index. Scratch: ``hops``, ``queue`` (n indices each).
+    lowest index. ``scratch``: (hops, queue) (n indices each).
     """
+    flag, idx, dist, bearing = out
+    hops, queue = scratch
     n = q.shape[0]
     head = 0
     tail = 0
@@ -422,7 +442,7 @@ def _relay_kernel(state, sensed, member, masked, sensing_radius):  # pragma: no 
     queue = np.empty((B, n), dtype=np.int64)
     for b in prange(B):
         _relay_row(state[b], sensed[b], member[pick(b, masked)], masked, sensing_radius,
-                   flag[b], idx[b], dist[b], bearing[b], hops[b], queue[b])
+                   RelayRows(flag[b], idx[b], dist[b], bearing[b]), (hops[b], queue[b]))
     return flag, idx, dist, bearing
 
 
@@ -584,51 +604,112 @@ class Measurements:
         return self.sep.has_neighbour
 
 
-# Planes of sense's output buffers.
-_F_PHI, _F_D, _F_ALPHA, _F_YE, _F_THE, _F_PSIM, _F_PSIP, _F_RD, _F_RB, _F_ND, _F_NB, _F_AD, _F_AB, _F_BD, _F_BB = \
-    range(15)
-_B_D0, _B_RNG, _B_SENSED, _B_HAS, _B_RELAY, _B_NEAR, _B_MEMBER = range(7)
-_I_NXT, _I_PRV, _I_RELAY, _I_ORDER, _I_WORK, _I_HOPS, _I_QUEUE, _I_NEAR = range(8)
-F_PLANES, B_PLANES, I_PLANES = 15, 7, 8  # how many of each
+class SenseParams(NamedTuple):
+    """What sensing needs of the configuration."""
+
+    R: float                # the desired orbit radius
+    r0: float               # the radius of the forbidden zone Z0
+    sensing_radius: float   # robots and the target are sensed within it
+    nearest: bool           # also measure each robot's nearest robot (O(n²))
+    neighbours: bool        # also measure the two angular neighbours
+
+
+class Roles(NamedTuple):
+    """Who takes part, for one environment (or, in a kernel's arguments, (1, n) or (B, n))."""
+
+    members: np.ndarray     # in the neighbour sets and relays (read only where ``masked``)
+    masked: bool
+    present: np.ndarray     # physically there: obstacles for the nearest robot (only where ``pmasked``)
+    pmasked: bool
+
+
+class SenseRows(NamedTuple):
+    """``sense``'s output for one environment (rows (n,)) or the batch ((B, n)): views of three
+    packed buffers (floats, booleans, indices) allocated at once, in this field order
+    (``_sense_rows`` and ``sense_rows`` are the one place that maps planes to names)."""
+
+    phi: np.ndarray
+    d: np.ndarray
+    alpha: np.ndarray
+    y_e: np.ndarray
+    theta_e: np.ndarray
+    psi_minus: np.ndarray
+    psi_plus: np.ndarray
+    relay_dist: np.ndarray
+    relay_bearing: np.ndarray
+    nearest_dist: np.ndarray        # also the angle scratch of the separation (written after it)
+    nearest_bearing: np.ndarray
+    ahead_dist: np.ndarray
+    ahead_bearing: np.ndarray
+    behind_dist: np.ndarray
+    behind_bearing: np.ndarray
+    in_d0: np.ndarray
+    in_range: np.ndarray
+    target_sensed: np.ndarray
+    has_neighbour: np.ndarray
+    relay: np.ndarray
+    nearest: np.ndarray
+    member: np.ndarray              # scratch: who is in the separation's set
+    next_idx: np.ndarray
+    prev_idx: np.ndarray
+    relay_idx: np.ndarray
+    order: np.ndarray               # scratch rows from here on
+    work: np.ndarray
+    hops: np.ndarray
+    queue: np.ndarray
+    nearest_idx: np.ndarray
+
+
+F_PLANES, B_PLANES, I_PLANES = 15, 7, 8  # SenseRows' float, boolean and index fields, in that order
 
 
 @inline
-def _sense_row(q: np.ndarray, tx: float, ty: float, R: float, r0: float, sensing_radius: float,
-               member: np.ndarray, masked: bool, present: np.ndarray, pmasked: bool, nearest: bool,
-               neighbours: bool, F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> None:
-    """``sense`` for one environment: the float planes F (15, n), boolean planes Bo (7, n) and
-    index planes I (8, n) of the output (see the ``_F_…``, ``_B_…``, ``_I_…`` plane numbers)."""
+def _sense_rows(F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> SenseRows:
+    """The named views of the packed buffers F (15, …), Bo (7, …), I (8, …)."""
+    return SenseRows(F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8], F[9], F[10], F[11], F[12], F[13], F[14],
+                     Bo[0], Bo[1], Bo[2], Bo[3], Bo[4], Bo[5], Bo[6],
+                     I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7])
+
+
+def sense_rows(F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> SenseRows:
+    """``_sense_rows`` in Python."""
+    return SenseRows._make((*F, *Bo, *I))
+
+
+@inline
+def _sense_row(q: np.ndarray, tx: float, ty: float, p: SenseParams, who: Roles, r: SenseRows) -> None:
+    """``sense`` for one environment: robots q (n, 3), the target at (tx, ty), into the rows r."""
     n = q.shape[0]
-    _geometry_row(q, tx, ty, F[_F_PHI], F[_F_D], F[_F_ALPHA])
-    sep_set = Bo[_B_MEMBER]
+    _geometry_row(q, tx, ty, r.phi, r.d, r.alpha)
     for i in range(n):
-        F[_F_YE, i], F[_F_THE, i] = _orbit_error(F[_F_D, i], F[_F_ALPHA, i], R)
-        Bo[_B_D0, i], Bo[_B_RNG, i] = _range_flag(F[_F_D, i], R, r0)
-        Bo[_B_SENSED, i] = F[_F_D, i] <= sensing_radius
-        sep_set[i] = Bo[_B_RNG, i] and (not masked or member[i])
-    # the angle scratch: the ψ⁻ plane of the nearest-robot block (written later, if at all)
-    _separation_row(F[_F_PHI], sep_set, F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV],
-                    F[_F_ND], I[_I_ORDER], I[_I_WORK])
-    _relay_row(q, Bo[_B_SENSED], member, masked, sensing_radius, Bo[_B_RELAY], I[_I_RELAY], F[_F_RD],
-               F[_F_RB], I[_I_HOPS], I[_I_QUEUE])
-    if nearest:
-        _nearest_row(q, present, pmasked, sensing_radius, Bo[_B_NEAR], F[_F_ND], F[_F_NB], I[_I_NEAR])
-    if neighbours:
-        _neighbours_row(q, Bo[_B_HAS], I[_I_NXT], I[_I_PRV], F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB])
+        r.y_e[i], r.theta_e[i] = _orbit_error(r.d[i], r.alpha[i], p.R)
+        r.in_d0[i], r.in_range[i] = _range_flag(r.d[i], p.R, p.r0)
+        r.target_sensed[i] = r.d[i] <= p.sensing_radius
+        r.member[i] = r.in_range[i] and (not who.masked or who.members[i])
+    # the angle scratch: the nearest robot's distance row (written later, if at all)
+    _separation_row(r.phi, r.member, SeparationRows(r.psi_minus, r.psi_plus, r.has_neighbour, r.next_idx, r.prev_idx),
+                    (r.nearest_dist, r.order, r.work))
+    _relay_row(q, r.target_sensed, who.members, who.masked, p.sensing_radius,
+               RelayRows(r.relay, r.relay_idx, r.relay_dist, r.relay_bearing), (r.hops, r.queue))
+    if p.nearest:
+        _nearest_row(q, who.present, who.pmasked, p.sensing_radius, r.nearest, r.nearest_dist, r.nearest_bearing,
+                     r.nearest_idx)
+    if p.neighbours:
+        _neighbours_row(q, r.has_neighbour, r.next_idx, r.prev_idx, r.ahead_dist, r.ahead_bearing, r.behind_dist,
+                        r.behind_bearing)
 
 
 @kernel
-def _sense_kernel(state, tgt, R, r0, sensing_radius, member, masked, present, pmasked, nearest,
-                  neighbours):  # pragma: no cover - compiled
+def _sense_kernel(state, tgt, p, who):  # pragma: no cover - compiled
     B, n = state.shape[0], state.shape[1]
-    F = np.empty((15, B, n))
-    Bo = np.empty((7, B, n), dtype=np.bool_)
-    I = np.empty((8, B, n), dtype=np.int64)
+    F = np.empty((F_PLANES, B, n))
+    Bo = np.empty((B_PLANES, B, n), dtype=np.bool_)
+    I = np.empty((I_PLANES, B, n), dtype=np.int64)
     moving = tgt.shape[0] == B and B > 1
     for b in prange(B):
         t = pick(b, moving)
-        _sense_row(state[b], tgt[t, 0], tgt[t, 1], R, r0, sensing_radius, member[pick(b, masked)], masked,
-                   present[pick(b, pmasked)], pmasked, nearest, neighbours, F[:, b], Bo[:, b], I[:, b])
+        row_roles = Roles(who.members[pick(b, who.masked)], who.masked, who.present[pick(b, who.pmasked)], who.pmasked)
+        _sense_row(state[b], tgt[t, 0], tgt[t, 1], p, row_roles, _sense_rows(F[:, b], Bo[:, b], I[:, b]))
     return F, Bo, I
 
 
@@ -646,16 +727,17 @@ def sense(state: np.ndarray, R: float, r0: float, target: Any,
     """
     member, masked = _mask(members)
     pres, pmasked = _mask(present)
-    F, Bo, I = _sense_kernel(state, _target_array(target), float(R), float(r0), float(sensing_radius),
-                             member, masked, pres, pmasked, bool(nearest), bool(neighbours))
-    return measurements_from_planes(F, Bo, I, nearest, neighbours)
+    F, Bo, I = _sense_kernel(state, _target_array(target),
+                             SenseParams(float(R), float(r0), float(sensing_radius), bool(nearest), bool(neighbours)),
+                             Roles(member, masked, pres, pmasked))
+    return measurements_from_rows(sense_rows(F, Bo, I), nearest, neighbours)
 
 
-def measurements_from_planes(F: np.ndarray, Bo: np.ndarray, I: np.ndarray, nearest: bool,
-                             neighbours: bool) -> Measurements:
-    """The ``Measurements`` record over the planes ``_sense_row`` wrote (views, no copies)."""
-    sep = Separation.of(F[_F_PSIM], F[_F_PSIP], Bo[_B_HAS], I[_I_NXT], I[_I_PRV])
-    return Measurements.of(F[_F_PHI], F[_F_D], F[_F_ALPHA], F[_F_YE], F[_F_THE], Bo[_B_D0], Bo[_B_RNG],
-                           Bo[_B_SENSED], sep, Relay.of(Bo[_B_RELAY], I[_I_RELAY], F[_F_RD], F[_F_RB]),
-                           Nearest.of(Bo[_B_NEAR], F[_F_ND], F[_F_NB]) if nearest else None,
-                           Neighbours.of(F[_F_AD], F[_F_AB], F[_F_BD], F[_F_BB]) if neighbours else None)
+def measurements_from_rows(r: SenseRows, nearest: bool, neighbours: bool) -> Measurements:
+    """The ``Measurements`` record over the rows ``_sense_row`` wrote (views, no copies)."""
+    sep = Separation.of(r.psi_minus, r.psi_plus, r.has_neighbour, r.next_idx, r.prev_idx)
+    return Measurements.of(r.phi, r.d, r.alpha, r.y_e, r.theta_e, r.in_d0, r.in_range, r.target_sensed, sep,
+                           Relay.of(r.relay, r.relay_idx, r.relay_dist, r.relay_bearing),
+                           Nearest.of(r.nearest, r.nearest_dist, r.nearest_bearing) if nearest else None,
+                           Neighbours.of(r.ahead_dist, r.ahead_bearing, r.behind_dist, r.behind_bearing)
+                           if neighbours else None)

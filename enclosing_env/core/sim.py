@@ -66,12 +66,9 @@ class BatchSim:
         self.n = config.n_agents
         self.split = split
         self.layout = layout_for(config)
+        self.plan = core_step.make_plan(config)
         self._root: int | None = None
-        self._next_episode = 0
-        self.episode_ids = np.zeros(self.B, dtype=np.int64)
         self.world: SimState | None = None
-        self.steps = 0
-        self.clip_count = np.zeros((self.B, self.n), dtype=np.int64)
         self.measurements: Measurements | None = None
         self.observed: Measurements | None = None
         self.team: TeamMetrics | None = None
@@ -101,22 +98,16 @@ class BatchSim:
             given = validate_states(initial_state, self.n, "initial_state",
                                     batch=self.B if ndim == 3 else None)
             given = np.broadcast_to(given, (self.B, self.n, 3)).copy()
+        start = self._next_episode
         if seed is not None:
-            self._root, self._next_episode = seed, 0
+            self._root, start = seed, 0
         elif self._root is None:
             self._root = int(np.random.SeedSequence().entropy % (2**63))
-            self._next_episode = 0
-        if episodes is None:
-            ids = np.arange(self._next_episode, self._next_episode + self.B)
-            self._next_episode += self.B
-        else:
-            ids = ids.astype(np.int64)
-            self._next_episode = int(ids.max()) + 1
+            start = 0
+        ids = np.arange(start, start + self.B) if episodes is None else ids.astype(np.int64)
         with using_threads(self.threads):
-            self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given)
-        self.episode_ids = ids
-        self.steps = 0
-        self.clip_count[:] = 0
+            self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given,
+                                                plan=self.plan)
         self.measurements, self.observed, self.team = first.measurements, first.observed, first.team
         self.goal = first.goal
         self.last_obs = first.obs
@@ -159,20 +150,36 @@ class BatchSim:
             raise RuntimeError("the episode has ended (time limit): call reset()")
         a = actions if validated else self.check_actions(actions)
         if self.threads is None:
-            self.world, res = core_step.step(self.config, self.world, a)
+            self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
         else:
             with using_threads(self.threads):
-                self.world, res = core_step.step(self.config, self.world, a)
-        if pre_clipped is not None:  # the step's own fresh mask: merged in place, no new record
-            np.logical_or(res.clipped, pre_clipped, out=res.clipped)
-        self.steps = self.world.steps
-        self.clip_count += res.clipped
+                self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
         self.measurements, self.observed, self.team = res.measurements, res.observed, res.team
         self.goal = res.goal
         self.last_obs = res.obs
         return res
 
     # ------------------------------------------------------------------ views
+    @property
+    def steps(self) -> int:
+        """Control steps since the reset."""
+        return 0 if self.world is None else self.world.steps
+
+    @property
+    def clip_count(self) -> np.ndarray:
+        """(B, n) saturated actions since the reset."""
+        return np.zeros((self.B, self.n), dtype=np.int64) if self.world is None else self.world.clip_count
+
+    @property
+    def episode_ids(self) -> np.ndarray:
+        """(B,) the episode indices being run."""
+        return np.zeros(self.B, dtype=np.int64) if self.world is None else self.world.episodes
+
+    @property
+    def _next_episode(self) -> int:
+        """Where a reset without episodes or a seed continues the sequence."""
+        return 0 if self.world is None else self.world.next_episode
+
     @property
     def state(self) -> np.ndarray:
         """Robot poses (B, n, 3) = (x, y, θ) at the current instant."""

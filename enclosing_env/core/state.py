@@ -41,6 +41,9 @@ class SimState:
         last_reading: (B, n, 3) the last fresh (d̃_i0, α̃_i0, target sensed) (rates), or None.
         last_d: (B, n) true distances to the target at the last instant (the progress reward).
         blocks: purpose → (block index, draws) of the current block of per-step random draws.
+        clip_count: (B, n) actions saturated since the reset (``StepResult.clipped`` summed).
+        next_episode: the episode index after the last of ``episodes``: where a reset without
+            explicit episodes continues the sequence.
     """
 
     robots: np.ndarray
@@ -59,6 +62,8 @@ class SimState:
     age: np.ndarray | None = None
     last_reading: np.ndarray | None = None
     blocks: dict[str, tuple[int, tuple[np.ndarray, ...]]] = field(default_factory=dict)
+    clip_count: np.ndarray | None = None
+    next_episode: int = 0
 
     @property
     def batch_size(self) -> int:

@@ -25,16 +25,16 @@ import dataclasses
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
-from .jit import kernel, pick, prange, threads
+from .jit import inline, kernel, pick, prange, threads
 from .metrics import (
     TeamMetrics,
+    TeamParams,
     _min_distance_row,
     _team_row,
     min_pairwise_distance,
@@ -44,51 +44,63 @@ from .metrics import (
 from .models.actuators import delay_commands, draw_bounds, perturb
 from .models.failures import draw_failure, failure_step
 from .models.sensors import NOISE_COLUMNS, add_noise, hold
-from .models.target import TargetState, advance_target, init_target
+from .models.target import Evaders, TargetState, advance_target, init_target, physics_instants
 from .observation import _MODES as OBS_MODES
-from .observation import EXTRA_FIELDS, ObsLayout, _robot_obs, build_observation, layout_for
-from .reward import REWARD_COMPONENTS, Components, _robot_reward, _total, reward_components, total_reward
+from .observation import EXTRA_FIELDS, ObsInputs, ObsLayout, _robot_obs, build_observation, layout_for
+from .reward import (
+    REWARD_COMPONENTS,
+    Components,
+    RewardInputs,
+    RewardParams,
+    _robot_reward,
+    _total,
+    reward_components,
+    reward_params,
+    total_reward,
+)
 from .scenarios import initial_states
 from .sensing import (
-    _B_D0,
-    _B_HAS,
-    _B_NEAR,
-    _B_RELAY,
-    _B_RNG,
-    _B_SENSED,
-    _F_AB,
-    _F_AD,
-    _F_ALPHA,
-    _F_BB,
-    _F_BD,
-    _F_D,
-    _F_NB,
-    _F_ND,
-    _F_PSIM,
-    _F_PSIP,
-    _F_RB,
-    _F_RD,
-    _F_THE,
-    _F_YE,
     B_PLANES,
     F_PLANES,
     I_PLANES,
     Measurements,
+    Roles,
+    SenseParams,
     _range_flag,
     _sense_row,
-    measurements_from_planes,
+    _sense_rows,
+    measurements_from_rows,
     range_flags,
     sense,
+    sense_rows,
     separation_angles,
 )
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import BLOCK, Root, per_episode, purpose_rng
 
 
+class FusedParams(NamedTuple):
+    """The configuration as the fused ideal-world kernel reads it."""
+
+    k: int                      # physics steps per control period
+    h: float                    # the physics step (s)
+    dt: float                   # the control period (s)
+    tx: float                   # the target, at rest
+    ty: float
+    sense: SenseParams
+    team: TeamParams
+    reward: RewardParams
+    weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
+    obs_mode: int               # observation.OBS_MODES' code
+    nearest_col: int            # the first column of the "nearest" obs_extras group (−1: none)
+    neighbours_col: int         # ... of the "neighbours" group (−1: none)
+
+
 @dataclass(frozen=True)
 class Plan:
-    """Constants derived once per configuration (cached)."""
+    """Constants derived once from a configuration (``make_plan``); ``BatchSim`` holds its own."""
 
+    config: EnclosingConfig
     k: int                      # physics steps per control period
     h: float                    # physics step (s)
     layout: ObsLayout
@@ -99,41 +111,14 @@ class Plan:
     moving: bool
     static_target: tuple[float, float]
     fused: bool                 # the ideal world: one kernel (``_fused_kernel``)
-    params: np.ndarray          # its float parameters (FP_…)
-    options: np.ndarray         # its integer options (FO_…)
-    weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
+    params: FusedParams
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
     traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
 
 
-#: id(config) → (config, its plan): the step's lookup. Hashing a frozen config walks all of its
-#: fields (~5 µs); an identity hit does not. The config is held, so its id cannot be reused.
-_PLANS: dict[int, tuple[EnclosingConfig, Plan]] = {}
-
-
-def plan(config: EnclosingConfig) -> Plan:
-    """The configuration's ``Plan``: by identity first, then by value."""
-    hit = _PLANS.get(id(config))
-    if hit is not None and hit[0] is config:
-        return hit[1]
-    P = _plan(config)
-    if len(_PLANS) >= 256:
-        _PLANS.clear()
-    _PLANS[id(config)] = (config, P)
-    return P
-
-
-def _clear_plans() -> None:
-    """Forget every plan (tests that patch a plan use this)."""
-    _PLANS.clear()
-    _plan.cache_clear()
-
-
-plan.cache_clear = _clear_plans  # type: ignore[attr-defined]
-
-
-@lru_cache(maxsize=256)
-def _plan(config: EnclosingConfig) -> Plan:
+def make_plan(config: EnclosingConfig) -> Plan:
+    """The configuration's ``Plan`` (``BatchSim`` makes one per simulator and passes it to
+    ``reset`` and ``step``)."""
     lay = layout_for(config)
     extra = sum(len(EXTRA_FIELDS[g]) for g in config.obs_extras)
     bound = np.array([config.v_max, config.omega_max])
@@ -141,16 +126,26 @@ def _plan(config: EnclosingConfig) -> Plan:
     nearest = config.obs_mode == "rl_nn" or config.reward_weights.proximity > 0 or "nearest" in config.obs_extras
     neighbours = "neighbours" in config.obs_extras
     tx, ty = config.target
-    params = np.array([config.dt, config.physics_step, tx, ty, config.R, config.r0, config.sensing_radius,
-                       config.tol, config.tol_fine, config.v_max * config.dt, config.reward_weights.speed_ref])
-    options = np.array([config.substeps, OBS_MODES[config.obs_mode], nearest, neighbours,
-                        lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
-                        lay["ahead_distance"] if neighbours else -1, config.n_agents], dtype=np.int64)
-    weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
+    sp = SenseParams(float(config.R), float(config.r0), float(config.sensing_radius), nearest, neighbours)
+    tp = TeamParams(config.n_agents, float(config.tol), float(config.tol_fine))
     # (writable, as the arrays a step creates: one compiled specialisation serves both)
-    return Plan(config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
-                config.target_motion.moving, config.target, _fused_eligible(config), params, options, weights,
+    weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
+    params = FusedParams(config.substeps, float(config.physics_step), float(config.dt), float(tx), float(ty), sp, tp,
+                         reward_params(config), weights, OBS_MODES[config.obs_mode],
+                         lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
+                         lay["ahead_distance"] if neighbours else -1)
+    return Plan(config, config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
+                config.target_motion.moving, config.target, _fused_eligible(config), params,
                 np.array([[[config.v_max, config.omega_max]]]))
+
+
+def _plan_for(config: EnclosingConfig, plan: Plan | None) -> Plan:
+    """``plan`` if it is the config's, a new one if None."""
+    if plan is None:
+        return make_plan(config)
+    if plan.config is not config and plan.config != config:
+        raise ValueError("plan= was made for another configuration")
+    return plan
 
 
 @dataclass(frozen=True)
@@ -167,10 +162,11 @@ class Instant:
 
 # ---------------------------------------------------------------------- reset
 def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
-          initial_state: np.ndarray | None = None) -> tuple[SimState, Instant]:
+          initial_state: np.ndarray | None = None, plan: Plan | None = None) -> tuple[SimState, Instant]:
     """New episodes ``episodes`` (B,) under ``root`` (``core.streams``). ``initial_state``
-    (B, n, 3) overrides the scenario's starts (validated by the caller)."""
-    P = plan(config)
+    (B, n, 3) overrides the scenario's starts (validated by the caller). ``plan``: the config's
+    ``make_plan`` (made here if None)."""
+    P = _plan_for(config, plan)
     episodes = np.asarray(episodes, dtype=np.int64)
     B, n = len(episodes), config.n_agents
     robots = initial_states(config, root, episodes) if initial_state is None else np.array(initial_state, np.float64)
@@ -197,7 +193,8 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
         bounds = np.stack([draw_bounds(act, config.v_max, config.omega_max, ub) for ub in u])
     queue = np.zeros((B, act.delay, n, 2)) if act.delay else None
     state = SimState(robots, tgt, alive, present, fail_mask, fail_step, 0, root, episodes,
-                     last_d=np.zeros((B, n)), bounds=bounds, queue=queue)
+                     last_d=np.zeros((B, n)), bounds=bounds, queue=queue,
+                     clip_count=np.zeros((B, n), dtype=np.int64), next_episode=int(episodes.max(initial=-1)) + 1)
     m, members = _sense(config, P, robots, tgt, alive, present)
     goal = _goal_view(config, m, members, alive, tgt, robots, np.zeros((B, n)))
     team = _team(config, goal, alive, robots, min_pairwise_distance(robots[..., :2], present))
@@ -206,11 +203,24 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
 
 
 # ---------------------------------------------------------------------- step
-def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple[SimState, StepResult]:
-    """Advance every environment by one control period dt (see the module docstring)."""
-    P = plan(config)
+def step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
+         pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+    """Advance every environment by one control period dt (see the module docstring).
+
+    ``plan``: the config's ``make_plan`` (made here if None). ``pre_clipped`` (B, n): robots
+    whose action the caller clipped before scaling, counted with the saturations.
+    The ideal world runs the fused kernel, every other the staged path (``staged_step``)."""
+    P = _plan_for(config, plan)
     if P.fused:
-        return _step_fused(config, P, state, actions)
+        return _step_fused(config, P, state, actions, pre_clipped)
+    return staged_step(config, state, actions, P, pre_clipped)
+
+
+def staged_step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
+                pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+    """The step, one stage after another: the definition, for every world model (``step``
+    runs the ideal world's fused accelerator instead; tests/test_step.py checks they agree)."""
+    P = _plan_for(config, plan)
     act, fl = config.actuator_noise, config.failures
     B, n = state.alive.shape
     s, k, h, dt = state.steps, P.k, P.h, config.dt
@@ -260,8 +270,8 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
         incr = None
         if config.target_motion.needs_draws:
             incr = _row(blocks, "target", state, s, lambda g: (g.standard_normal((BLOCK, k)),), block_offset=1)[0]
-        traj, tgt = advance_target(config.target_motion, tgt, h, k, dt, incr, starts, starts_present, 2.0 * config.R,
-                                   t_start=s * dt, t_end=(s + 1) * dt)
+        traj, tgt = advance_target(config.target_motion, tgt, physics_instants(h, k, s * dt, (s + 1) * dt), h, incr,
+                                   Evaders(starts, starts_present), 2.0 * config.R)
     else:
         traj = np.broadcast_to(tgt.pos, (k, B, 2))
     diff = pos - traj[:, :, None, :]
@@ -277,8 +287,11 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
     goal = _goal_view(config, m, members, new_alive, tgt, robots, a[..., 0])
     team = _team(config, goal, new_alive, robots, md_tr.min(axis=0) if k > 1 else md_tr[0])
     comps = reward_components(goal, state.last_d, a[..., 0], config, alive=new_alive if fl.active else None)
+    if pre_clipped is not None:
+        clipped = clipped | pre_clipped
     state = dataclasses.replace(state, robots=robots, target=tgt, alive=new_alive, present=new_present,
-                                steps=s + 1, queue=queue, last_d=m.d, blocks=blocks)
+                                steps=s + 1, queue=queue, last_d=m.d, blocks=blocks,
+                                clip_count=state.clip_count + clipped)
     obs, observed, state = _observe(config, P, state, m, new_alive)
     truncated = (np.ones if s + 1 >= config.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
     return state, StepResult(obs, total_reward(comps, config.reward_weights), comps, clipped, truncated, team, m,
@@ -291,85 +304,126 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
 # functions the staged path below calls one by one: saturation, arcs at every physics instant,
 # the physics trace, sensing, the team's metrics, the reward and the observation.
 
-# Float parameters (``_fused_params``) and integer options of the fused kernel.
-(FP_DT, FP_H, FP_TX, FP_TY, FP_R, FP_R0, FP_RS, FP_TOL, FP_TOL_FINE, FP_CLOSE, FP_SPEED_REF) = range(11)
-(FO_K, FO_MODE, FO_NEAREST, FO_NEIGHBOURS, FO_NEAREST_COL, FO_NEIGHBOURS_COL, FO_N) = range(7)
-# Planes of the fused kernel's float output beyond sense's (see ``sensing._F_…``).
-_FF_REWARD = F_PLANES                       # the total reward
-_FF_COMP = F_PLANES + 1                     # 12 reward components
-_FF_PLANES = _FF_COMP + len(REWARD_COMPONENTS)
+class FusedInputs(NamedTuple):
+    """What the fused kernel reads of the state and the actions."""
+
+    robots: np.ndarray          # (B, n, 3) poses at t_k
+    actions: np.ndarray         # (B, n, 2) commanded (v, ω)
+    bounds: np.ndarray          # (1, 1, 2) the config's (v̄, ω̄), or (B, n, 2) each robot's
+    last_d: np.ndarray          # (B, n) d_i0 at t_k (the progress reward)
+
+
+class FusedOutputs(NamedTuple):
+    """What the fused kernel writes (fresh arrays of each step: the caller keeps them)."""
+
+    robots: np.ndarray          # (B, n, 3) poses at t_k + dt
+    applied: np.ndarray         # (B, n, 2) the saturated (v, ω)
+    clipped: np.ndarray         # (B, n) saturation changed the action
+    sense_f: np.ndarray         # (F_PLANES, B, n) sense's float rows (``sensing.SenseRows``), ...
+    sense_b: np.ndarray         # (B_PLANES, B, n) ... its boolean rows ...
+    sense_i: np.ndarray         # (I_PLANES, B, n) ... and its index rows
+    reward: np.ndarray          # (B, n) the weighted total
+    components: np.ndarray      # (12, B, n) the reward components, in REWARD_COMPONENTS order
+    trace_pos: np.ndarray       # (k, B, n, 2) positions at the physics instants
+    trace_in_d0: np.ndarray     # (k, B, n)
+    trace_in_z0: np.ndarray     # (k, B, n)
+    trace_md: np.ndarray        # (k, B) the minimum pairwise distance at each physics instant
+    team_f: np.ndarray          # (4, B): e_ψ, e_y, e_θ and the step's minimum distance
+    team_b: np.ndarray          # (3, B): all in range, holds, holds_fine
+    obs: np.ndarray             # (B, n, obs_dim) float32
+
+
+#: The batch axis of each of the fused kernel's outputs (the threads' slices are joined along it).
+_BATCH_AXIS = FusedOutputs(0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 0)
+
+
+@inline
+def _saturated(a: np.ndarray, bound: np.ndarray) -> tuple[float, float, bool]:
+    """(v, ω) clipped to [−v̄, v̄] × [−ω̄, ω̄] and whether that changed them (eq. (1)'s bounds)."""
+    v = _clip(a[0], -bound[0], bound[0])
+    w = _clip(a[1], -bound[1], bound[1])
+    return v, w, v != a[0] or w != a[1]
+
+
+@inline
+def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParams, out: FusedOutputs, b: int,
+               nobody: np.ndarray) -> float:
+    """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
+    then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
+    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
+    n = q0.shape[0]
+    md = np.inf
+    for j in range(p.k):
+        pos = out.trace_pos[j, b]
+        for i in range(n):
+            if j == p.k - 1:
+                pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
+            else:
+                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p.h)
+                pos[i, 0], pos[i, 1] = x, y
+            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p.tx, pos[i, 1] - p.ty), p.sense.R, p.sense.r0)
+            out.trace_in_d0[j, b, i] = in_d0
+            out.trace_in_z0[j, b, i] = in_d0 and not in_rng
+        mj = _min_distance_row(pos, nobody, False)
+        out.trace_md[j, b] = mj
+        if mj < md or mj != mj:
+            md = mj
+    return md
+
+
+@inline
+def _observe_row(o: np.ndarray, r: Any, i: int, p: FusedParams) -> None:
+    """Robot i's observation into o (float32) from the true rows r (``SenseRows``)."""
+    o[:] = 0.0
+    near = p.sense.nearest and r.nearest[i]
+    _robot_obs(o, p.obs_mode, p.sense.R,
+               ObsInputs(r.in_range[i], r.target_sensed[i], r.d[i], r.alpha[i], r.has_neighbour[i], r.psi_minus[i],
+                         r.psi_plus[i], r.relay[i], r.relay_dist[i], r.relay_bearing[i], near, r.nearest_dist[i],
+                         r.nearest_bearing[i]))
+    if p.nearest_col >= 0:
+        o[p.nearest_col] = np.float32(1.0 if r.nearest[i] else 0.0)
+        o[p.nearest_col + 1] = np.float32(r.nearest_dist[i])
+        o[p.nearest_col + 2] = np.float32(r.nearest_bearing[i])
+    if p.neighbours_col >= 0:
+        o[p.neighbours_col] = np.float32(r.ahead_dist[i])
+        o[p.neighbours_col + 1] = np.float32(r.ahead_bearing[i])
+        o[p.neighbours_col + 2] = np.float32(r.behind_dist[i])
+        o[p.neighbours_col + 3] = np.float32(r.behind_bearing[i])
 
 
 @kernel
-def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
-                  new_robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b,
-                  obs):  # pragma: no cover - compiled
-    B, n = robots.shape[0], robots.shape[1]
-    k, mode = opt[FO_K], opt[FO_MODE]
-    dt, h, tx, ty, R, r0 = prm[FP_DT], prm[FP_H], prm[FP_TX], prm[FP_TY], prm[FP_R], prm[FP_R0]
-    nearest, neighbours = opt[FO_NEAREST] != 0, opt[FO_NEIGHBOURS] != 0
-    nearest_col, neighbours_col = opt[FO_NEAREST_COL], opt[FO_NEIGHBOURS_COL]
-    heterogeneous = bound.shape[0] > 1
-    nobody = np.zeros((1, 0), dtype=np.bool_)
+def _fused_kernel(x, p, out):  # pragma: no cover - compiled
+    """The ideal world's step for every environment: ``FusedInputs`` x, ``FusedParams`` p, into
+    ``FusedOutputs`` out; the stages of ``staged_step``, one environment at a time."""
+    B, n = x.robots.shape[0], x.robots.shape[1]
+    own_bounds = x.bounds.shape[0] > 1
+    nobody = np.zeros(0, dtype=np.bool_)
+    everyone = Roles(nobody, False, nobody, False)
     for b in prange(B):
-        q0, q = robots[b], new_robots[b]
+        q0, q, applied = x.robots[b], out.robots[b], out.applied[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
-            bv = bound[pick(b, heterogeneous), pick(i, heterogeneous)]
-            v = _clip(actions[b, i, 0], -bv[0], bv[0])
-            w = _clip(actions[b, i, 1], -bv[1], bv[1])
-            applied[b, i, 0], applied[b, i, 1] = v, w
-            clipped[b, i] = v != actions[b, i, 0] or w != actions[b, i, 1]
-            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, dt)
-        # 4. the physics trace: the same arcs at j·h, j = 1 … k − 1, then the end state
-        md = np.inf
-        for j in range(k):
-            p = trace_pos[j, b]
-            for i in range(n):
-                if j == k - 1:
-                    p[i, 0], p[i, 1] = q[i, 0], q[i, 1]
-                else:
-                    x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[b, i, 0], applied[b, i, 1],
-                                   float(j + 1) * h)
-                    p[i, 0], p[i, 1] = x, y
-                in_d0, in_rng = _range_flag(math.hypot(p[i, 0] - tx, p[i, 1] - ty), R, r0)
-                trace_flags[0, j, b, i] = in_d0
-                trace_flags[1, j, b, i] = in_d0 and not in_rng
-            mj = _min_distance_row(p, nobody[0], False)
-            trace_md[j, b] = mj
-            if mj < md or mj != mj:
-                md = mj
+            v, w, hit = _saturated(x.actions[b, i], x.bounds[pick(b, own_bounds), pick(i, own_bounds)])
+            applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
+            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p.dt)
+        # 4. the physics trace
+        md = _trace_row(q0, q, applied, p, out, b, nobody)
         # 5. truth at the new instant, the team's metrics
-        F, Bb, Ib = FF[:, b], Bo[:, b], I[:, b]
-        _sense_row(q, tx, ty, R, r0, prm[FP_RS], nobody[0], False, nobody[0], False, nearest, neighbours,
-                   F, Bb, Ib)
-        (team[0, b], team[1, b], team[2, b], team_b[0, b], team_b[1, b], team_b[2, b]) = _team_row(
-            F[_F_PSIM], Bb[_B_HAS], Bb[_B_RNG], F[_F_YE], F[_F_THE], nobody[0], False, opt[FO_N],
-            prm[FP_TOL], prm[FP_TOL_FINE])
-        team[3, b] = md
+        r = _sense_rows(out.sense_f[:, b], out.sense_b[:, b], out.sense_i[:, b])
+        _sense_row(q, p.tx, p.ty, p.sense, everyone, r)
+        tf, tb = out.team_f, out.team_b
+        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(r, nobody, False, p.team)
+        tf[3, b] = md
         # the reward, 6. the observation
         for i in range(n):
-            r = _robot_reward(F[_F_YE, i], F[_F_THE, i], Bb[_B_RNG, i], Bb[_B_HAS, i], F[_F_PSIM, i],
-                              F[_F_PSIP, i], Bb[_B_D0, i], F[_F_D, i], last_d[b, i], applied[b, i, 0],
-                              nearest and Bb[_B_NEAR, i], F[_F_ND, i], float(opt[FO_N]), True, R, r0,
-                              prm[FP_CLOSE], prm[FP_SPEED_REF])
-            for c in range(len(r)):
-                F[_FF_COMP + c, i] = r[c]
-            F[_FF_REWARD, i] = _total(r, weights)
-            o = obs[b, i]
-            o[:] = 0.0
-            _robot_obs(o, mode, R, Bb[_B_RNG, i], Bb[_B_SENSED, i], F[_F_D, i], F[_F_ALPHA, i], Bb[_B_HAS, i],
-                       F[_F_PSIM, i], F[_F_PSIP, i], Bb[_B_RELAY, i], F[_F_RD, i], F[_F_RB, i],
-                       nearest and Bb[_B_NEAR, i], F[_F_ND, i], F[_F_NB, i])
-            if nearest_col >= 0:
-                o[nearest_col] = np.float32(1.0 if Bb[_B_NEAR, i] else 0.0)
-                o[nearest_col + 1] = np.float32(F[_F_ND, i])
-                o[nearest_col + 2] = np.float32(F[_F_NB, i])
-            if neighbours_col >= 0:
-                o[neighbours_col] = np.float32(F[_F_AD, i])
-                o[neighbours_col + 1] = np.float32(F[_F_AB, i])
-                o[neighbours_col + 2] = np.float32(F[_F_BD, i])
-                o[neighbours_col + 3] = np.float32(F[_F_BB, i])
+            rw = _robot_reward(RewardInputs(r.y_e[i], r.theta_e[i], r.in_range[i], r.has_neighbour[i], r.psi_minus[i],
+                                            r.psi_plus[i], r.in_d0[i], r.d[i], x.last_d[b, i], applied[i, 0],
+                                            p.sense.nearest and r.nearest[i], r.nearest_dist[i]),
+                               float(p.team.n_agents), True, p.reward)
+            for c in range(len(rw)):
+                out.components[c, b, i] = rw[c]
+            out.reward[b, i] = _total(rw, p.weights)
+            _observe_row(out.obs[b, i], r, i, p)
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
@@ -379,59 +433,65 @@ def _fused_eligible(config: EnclosingConfig) -> bool:
             and not set(config.obs_extras) & {"rates", "age"})
 
 
-def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray) -> tuple[SimState, StepResult]:
+def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray,
+                pre_clipped: np.ndarray | None) -> tuple[SimState, StepResult]:
     B, n = state.alive.shape
-    bound = P.bound3 if state.bounds is None else state.bounds
+    x = FusedInputs(state.robots, a, P.bound3 if state.bounds is None else state.bounds, state.last_d)
     T = threads()
     if T > 1 and B >= _MIN_SLICE * T:
-        out = _fused_sliced(P, state, a, bound, B, n, T)
+        out = _fused_sliced(P, x, T)
     else:
         out = _fused_outputs(P, B, n)
-        _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, *out)
-    robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b, obs = out
-    m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
+        _fused_kernel(x, P.params, out)
+    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
     everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace.of(trace_pos, target, everyone, everyone, trace_flags[0], trace_flags[1], trace_md)
-    tm = TeamMetrics.of(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
+    trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
+    spacing, e_y, e_theta, md = out.team_f
+    all_in, holds, holds_fine = out.team_b
+    tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
+    clipped = out.clipped
+    if pre_clipped is not None:  # the step's own fresh mask: merged in place
+        np.logical_or(clipped, pre_clipped, out=clipped)
     s = state.steps + 1
-    state = state.evolve(robots=robots, steps=s, last_d=m.d)
+    state = state.evolve(robots=out.robots, steps=s, last_d=m.d, clip_count=state.clip_count + clipped)
     truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
-    return state, StepResult.of(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
-                                np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+    return state, StepResult.of(out.obs, out.reward, Components(out.components), clipped, truncated, tm, m,
+                                out.applied, np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
 
 
-#: The batch axis of each of ``_fused_kernel``'s outputs (in ``_fused_outputs`` order).
-_OUT_AXES = (0, 0, 1, 1, 1, 0, 1, 2, 1, 1, 1, 0)
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
 _MIN_SLICE = 64
 
 
-def _fused_outputs(P: Plan, B: int, n: int) -> tuple[np.ndarray, ...]:
+def _fused_outputs(P: Plan, B: int, n: int) -> FusedOutputs:
     """Fresh output arrays of the fused kernel for B environments (a step never reuses them:
     what it returns is the caller's to keep)."""
     k = P.k
-    return (np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((_FF_PLANES, B, n)),
-            np.empty((B_PLANES, B, n), dtype=np.bool_), np.empty((I_PLANES, B, n), dtype=np.int64),
-            np.empty((B, n), dtype=np.bool_), np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_),
-            np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
-            np.empty((B, n, P.layout.dim), dtype=np.float32))
+    return FusedOutputs(np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((B, n), dtype=np.bool_),
+                        np.empty((F_PLANES, B, n)), np.empty((B_PLANES, B, n), dtype=np.bool_),
+                        np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n)),
+                        np.empty((len(REWARD_COMPONENTS), B, n)), np.empty((k, B, n, 2)),
+                        np.empty((k, B, n), dtype=np.bool_), np.empty((k, B, n), dtype=np.bool_), np.empty((k, B)),
+                        np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
+                        np.empty((B, n, P.layout.dim), dtype=np.float32))
 
 
-def _fused_sliced(P: Plan, state: SimState, a: np.ndarray, bound: np.ndarray, B: int, n: int,
-                  T: int) -> tuple[np.ndarray, ...]:
+def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
+    B, n = x.robots.shape[0], x.robots.shape[1]
     cuts = [B * t // T for t in range(T + 1)]
-    own_bounds = bound.shape[0] == B
+    own_bounds = x.bounds.shape[0] == B
 
-    def run(lo: int, hi: int) -> tuple[np.ndarray, ...]:
+    def run(lo: int, hi: int) -> FusedOutputs:
         out = _fused_outputs(P, hi - lo, n)
-        _fused_kernel(state.robots[lo:hi], a[lo:hi], bound[lo:hi] if own_bounds else bound, state.last_d[lo:hi],
-                      P.params, P.options, P.weights, *out)
+        part = FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
+                           x.last_d[lo:hi])
+        _fused_kernel(part, P.params, out)
         return out
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
-    return tuple(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_OUT_AXES))
+    return FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_BATCH_AXIS))
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}

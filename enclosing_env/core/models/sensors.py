@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -87,41 +88,87 @@ def _noisy_target(d: float, alpha: float, xi_d: float, xi_a: float, sigma_d: flo
     return dn, an, y_e, theta_e, in_d0, in_range
 
 
+class NoiseParams(NamedTuple):
+    """The noise model and the geometry the noisy flags need."""
+
+    sigma_d: float
+    sigma_alpha: float
+    sigma_psi: float
+    R: float
+    r0: float
+    sensing_radius: float
+    nearest: bool           # the nearest robot is measured
+    neighbours: bool        # the two angular neighbours are measured
+
+
+class Readings(NamedTuple):
+    """The measured quantities, (B, n) each: the true ones in, the noisy ones out. Without the
+    nearest robot or the neighbours, their fields are any (B, n) arrays, neither read nor written."""
+
+    d: np.ndarray
+    alpha: np.ndarray
+    y_e: np.ndarray
+    theta_e: np.ndarray
+    in_d0: np.ndarray
+    in_range: np.ndarray
+    has_neighbour: np.ndarray
+    psi_minus: np.ndarray
+    psi_plus: np.ndarray
+    next_idx: np.ndarray
+    prev_idx: np.ndarray
+    relay: np.ndarray
+    relay_dist: np.ndarray
+    relay_bearing: np.ndarray
+    nn_flag: np.ndarray
+    nn_dist: np.ndarray
+    nn_bearing: np.ndarray
+    ahead_dist: np.ndarray
+    ahead_bearing: np.ndarray
+    behind_dist: np.ndarray
+    behind_bearing: np.ndarray
+
+
 @kernel
-def _noise_kernel(d, alpha, has, psi_minus, psi_plus, next_idx, prev_idx, relay, relay_dist, relay_bearing,
-                  nn_flag, nn_dist, nn_bearing, use_nearest, nb, use_neighbours, xi, sigma_d, sigma_a, sigma_psi,
-                  R, r0, sensing_radius, fout, bout, iout):
-    """fout (14, B, n): d, α, y_e, θ_e, ψ⁻, ψ⁺, relay distance and bearing, nearest distance and
-    bearing, then (in ``nb``'s order, 4 rows) the neighbours' readings; bout (3, B, n): in D0, in
-    range, has a neighbour; iout (2, B, n): next and previous neighbour."""
-    B, n = d.shape
+def _noise_kernel(m, xi, p, out):
+    """``out`` (Readings) = the readings ``m`` with the noise of the draws xi (B, n, 12,
+    NOISE_COLUMNS order): noisy target reading and its flags, ψ± only while the robot believes
+    itself in range, the relay, the nearest robot and the neighbours."""
+    B, n = m.d.shape
     for b in prange(B):
         for i in range(n):
             x = xi[b, i]
-            dn, an, y_e, th_e, in_d0, in_rng = _noisy_target(d[b, i], alpha[b, i], x[0], x[1], sigma_d, sigma_a,
-                                                             R, r0)
-            h = has[b, i] and in_rng
-            fout[0, b, i], fout[1, b, i], fout[2, b, i], fout[3, b, i] = dn, an, y_e, th_e
-            fout[4, b, i] = _clip(psi_minus[b, i] + sigma_psi * x[2], 0.0, TWO_PI) if h else 0.0
-            fout[5, b, i] = _clip(psi_plus[b, i] + sigma_psi * x[3], 0.0, TWO_PI) if h else 0.0
-            r = relay[b, i]
-            fout[6, b, i] = _clip(relay_dist[b, i] + sigma_d * x[4], 0.0, sensing_radius) if r else 0.0
-            fout[7, b, i] = _noisy_bearing(relay_bearing[b, i], sigma_a, x[5]) if r else 0.0
-            if use_nearest:
-                f = nn_flag[b, i]
-                fout[8, b, i] = _noisy_distance(nn_dist[b, i], sigma_d, x[6]) if f else 0.0
-                fout[9, b, i] = _noisy_bearing(nn_bearing[b, i], sigma_a, x[7]) if f else 0.0
-            if use_neighbours:
-                for c in range(4):
-                    if not h:
-                        fout[10 + c, b, i] = 0.0
-                    elif c % 2 == 0:
-                        fout[10 + c, b, i] = _noisy_distance(nb[c, b, i], sigma_d, x[8 + c])
-                    else:
-                        fout[10 + c, b, i] = _noisy_bearing(nb[c, b, i], sigma_a, x[8 + c])
-            bout[0, b, i], bout[1, b, i], bout[2, b, i] = in_d0, in_rng, h
-            iout[0, b, i] = next_idx[b, i] if h else -1
-            iout[1, b, i] = prev_idx[b, i] if h else -1
+            dn, an, y_e, th_e, in_d0, in_rng = _noisy_target(m.d[b, i], m.alpha[b, i], x[0], x[1], p.sigma_d,
+                                                             p.sigma_alpha, p.R, p.r0)
+            h = m.has_neighbour[b, i] and in_rng
+            out.d[b, i], out.alpha[b, i], out.y_e[b, i], out.theta_e[b, i] = dn, an, y_e, th_e
+            out.in_d0[b, i], out.in_range[b, i], out.has_neighbour[b, i] = in_d0, in_rng, h
+            out.psi_minus[b, i] = _clip(m.psi_minus[b, i] + p.sigma_psi * x[2], 0.0, TWO_PI) if h else 0.0
+            out.psi_plus[b, i] = _clip(m.psi_plus[b, i] + p.sigma_psi * x[3], 0.0, TWO_PI) if h else 0.0
+            out.next_idx[b, i] = m.next_idx[b, i] if h else -1
+            out.prev_idx[b, i] = m.prev_idx[b, i] if h else -1
+            r = m.relay[b, i]
+            out.relay[b, i] = r
+            out.relay_dist[b, i] = _clip(m.relay_dist[b, i] + p.sigma_d * x[4], 0.0, p.sensing_radius) if r else 0.0
+            out.relay_bearing[b, i] = _noisy_bearing(m.relay_bearing[b, i], p.sigma_alpha, x[5]) if r else 0.0
+            if p.nearest:
+                f = m.nn_flag[b, i]
+                out.nn_flag[b, i] = f
+                out.nn_dist[b, i] = _noisy_distance(m.nn_dist[b, i], p.sigma_d, x[6]) if f else 0.0
+                out.nn_bearing[b, i] = _noisy_bearing(m.nn_bearing[b, i], p.sigma_alpha, x[7]) if f else 0.0
+            if p.neighbours:
+                out.ahead_dist[b, i] = _noisy_distance(m.ahead_dist[b, i], p.sigma_d, x[8]) if h else 0.0
+                out.ahead_bearing[b, i] = _noisy_bearing(m.ahead_bearing[b, i], p.sigma_alpha, x[9]) if h else 0.0
+                out.behind_dist[b, i] = _noisy_distance(m.behind_dist[b, i], p.sigma_d, x[10]) if h else 0.0
+                out.behind_bearing[b, i] = _noisy_bearing(m.behind_bearing[b, i], p.sigma_alpha, x[11]) if h else 0.0
+
+
+def _readings(m: Measurements) -> Readings:
+    """The ``Readings`` of a ``Measurements`` record (views)."""
+    sep, rl, nn, nb = m.sep, m.relay, m.nearest, m.neighbours
+    nn_fields = (rl.flag, m.d, m.d) if nn is None else (nn.flag, nn.dist, nn.bearing)
+    nb_fields = (m.d,) * 4 if nb is None else (nb.ahead_dist, nb.ahead_bearing, nb.behind_dist, nb.behind_bearing)
+    return Readings(m.d, m.alpha, m.y_e, m.theta_e, m.in_d0, m.in_range, sep.has_neighbour, sep.psi_minus,
+                    sep.psi_plus, sep.next_idx, sep.prev_idx, rl.flag, rl.dist, rl.bearing, *nn_fields, *nb_fields)
 
 
 def add_noise(noise: SensorNoise, m: Measurements, xi: np.ndarray, R: float, r0: float,
@@ -131,25 +178,18 @@ def add_noise(noise: SensorNoise, m: Measurements, xi: np.ndarray, R: float, r0:
     within [0, sensing_radius] (a robot is relayed only while it is within range)."""
     if not noise.noisy:
         return m
-    B, n = m.d.shape
-    sep, rl, nn, nbr = m.sep, m.relay, m.nearest, m.neighbours
-    fout = np.empty((14, B, n))
-    bout = np.empty((3, B, n), dtype=bool)
-    iout = np.empty((2, B, n), dtype=sep.next_idx.dtype)
-    nb = (np.stack([nbr.ahead_dist, nbr.ahead_bearing, nbr.behind_dist, nbr.behind_bearing]) if nbr is not None
-          else fout[:4])
-    _noise_kernel(m.d, m.alpha, sep.has_neighbour, sep.psi_minus, sep.psi_plus, sep.next_idx, sep.prev_idx,
-                  rl.flag, rl.dist, rl.bearing, rl.flag if nn is None else nn.flag, m.d if nn is None else nn.dist,
-                  m.d if nn is None else nn.bearing, nn is not None, nb, nbr is not None,
-                  np.asarray(xi, dtype=np.float64), float(noise.d), float(noise.alpha), float(noise.psi), float(R),
-                  float(r0), float(sensing_radius), fout, bout, iout)
-    has = bout[2]
-    new_sep = Separation(fout[4], fout[5], has, iout[0], iout[1])
-    relay = Relay(rl.flag, rl.idx, fout[6], fout[7])
-    nearest = None if nn is None else Nearest(nn.flag, fout[8], fout[9])
-    nb_out = None if nbr is None else Neighbours(fout[10], fout[11], fout[12], fout[13])
-    return dataclasses.replace(m, d=fout[0], alpha=fout[1], y_e=fout[2], theta_e=fout[3], in_d0=bout[0],
-                               in_range=bout[1], sep=new_sep, relay=relay, nearest=nearest, neighbours=nb_out)
+    nn, nbr = m.nearest, m.neighbours
+    true = _readings(m)
+    out = Readings._make(np.empty_like(a) for a in true)
+    p = NoiseParams(float(noise.d), float(noise.alpha), float(noise.psi), float(R), float(r0), float(sensing_radius),
+                    nn is not None, nbr is not None)
+    _noise_kernel(true, np.asarray(xi, dtype=np.float64), p, out)
+    new_sep = Separation(out.psi_minus, out.psi_plus, out.has_neighbour, out.next_idx, out.prev_idx)
+    relay = Relay(m.relay.flag, m.relay.idx, out.relay_dist, out.relay_bearing)
+    nearest = None if nn is None else Nearest(nn.flag, out.nn_dist, out.nn_bearing)
+    nb_out = None if nbr is None else Neighbours(out.ahead_dist, out.ahead_bearing, out.behind_dist, out.behind_bearing)
+    return dataclasses.replace(m, d=out.d, alpha=out.alpha, y_e=out.y_e, theta_e=out.theta_e, in_d0=out.in_d0,
+                               in_range=out.in_range, sep=new_sep, relay=relay, nearest=nearest, neighbours=nb_out)
 
 
 @kernel

@@ -19,6 +19,7 @@ Randomness (the drawn heading, the random walk's increments) comes from the epis
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -154,13 +155,46 @@ def _walk(x: float, y: float, phi: float, step: float) -> tuple[float, float]:
     return x + step * np.cos(phi), y + step * np.sin(phi)
 
 
+class TargetParams(NamedTuple):
+    """The target model at the physics step h, as the kernel reads it."""
+
+    kind: int               # the code of the kind in TARGET_KINDS (a moving one)
+    speed: float            # s
+    h: float                # the physics step
+    radius: float           # the circle's radius ρ
+    clockwise: bool
+    noise_scale: float      # σ_φ·√h: the random walk's heading increment per unit draw
+    use_increments: bool    # the random walk has draws
+    turn: float             # turn_rate·h: the evasive target's largest turn per physics step
+    d0_radius: float        # 2R: the evasive target flees the robots within
+
+
+class TargetArrays(NamedTuple):
+    """``TargetState``'s arrays: pos, vel (B, 2), phase (B,), centre (B, 2)."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    phase: np.ndarray
+    centre: np.ndarray
+
+
+class Evaders(NamedTuple):
+    """The robots at the start of each physics step: positions (k, B, n, 2), present (k, B, n)
+    (read by the evasive target only)."""
+
+    robots: np.ndarray
+    present: np.ndarray
+
+
 @inline
-def _target_row(b, kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
-                use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase) -> None:
+def _target_row(b: int, p: TargetParams, tgt: TargetArrays, times: np.ndarray, increments: np.ndarray,
+                ev: Evaders, traj: np.ndarray, new: TargetArrays) -> None:
     """Environment b's target over the k physics instants ``times``: traj[:, b] (k, 2), and its
-    state after them into new_pos[b], new_vel[b], new_phase[b]. ``kind`` codes TARGET_KINDS
-    (moving kinds only); ``noise_scale`` = σ_φ·√h, ``turn`` = turn_rate·h (the evasive target's
-    largest turn); ``robots`` (k, B, n, 2) and ``present`` (k, B, n) are read by ``evasive`` only."""
+    state after them into new.pos[b], new.vel[b], new.phase[b] (``new.centre`` is not written).
+    ``increments`` (B, k): the random walk's standard normal draws (read with ``use_increments``)."""
+    pos, vel, phase, centre = tgt
+    new_vel, new_phase = new.vel, new.phase
+    kind, s, h, radius, clockwise = p.kind, p.speed, p.h, p.radius, p.clockwise
     k = traj.shape[0]
     if kind == 1:  # constant: p(t) = p(0) + v·t (centre holds p(0))
         for j in range(k):
@@ -183,58 +217,62 @@ def _target_row(b, kind, pos, vel, phase, centre, times, s, h, radius, clockwise
         for j in range(k):
             if kind == 2:
                 x, y = _walk(x, y, phi, s * h)
-                if use_increments:
-                    phi = phi + noise_scale * increments[b, j]
+                if p.use_increments:
+                    phi = phi + p.noise_scale * increments[b, j]
             else:  # evasive: turn (rate-bounded) towards the escape direction, then move
-                want, has = _escape(x, y, robots[j, b], present[j, b], d0_radius)
+                want, has = _escape(x, y, ev.robots[j, b], ev.present[j, b], p.d0_radius)
                 if has:
-                    phi = phi + _clip(wrap(want - phi), -turn, turn)
+                    phi = phi + _clip(wrap(want - phi), -p.turn, p.turn)
                 x, y = _walk(x, y, phi, s * h)
             traj[j, b, 0], traj[j, b, 1] = x, y
         phi = wrap(phi)
         new_vel[b, 0], new_vel[b, 1] = s * np.cos(phi), s * np.sin(phi)
         new_phase[b] = phi
-    new_pos[b, 0], new_pos[b, 1] = traj[k - 1, b, 0], traj[k - 1, b, 1]
+    new.pos[b, 0], new.pos[b, 1] = traj[k - 1, b, 0], traj[k - 1, b, 1]
 
 
 @kernel
-def _target_kernel(kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
-                   use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase):
-    """``_target_row`` for every environment: traj (k, B, 2), new_pos, new_vel (B, 2), new_phase (B,)."""
+def _target_kernel(p, tgt, times, increments, ev, traj, new):
+    """``_target_row`` for every environment: traj (k, B, 2), new (pos, vel (B, 2), phase (B,))."""
     for b in prange(traj.shape[1]):
-        _target_row(b, kind, pos, vel, phase, centre, times, s, h, radius, clockwise, noise_scale, increments,
-                    use_increments, turn, robots, present, d0_radius, traj, new_pos, new_vel, new_phase)
+        _target_row(b, p, tgt, times, increments, ev, traj, new)
 
 
-def advance_target(motion: TargetMotion, tgt: TargetState, h: float, k: int, dt: float,
-                   increments: np.ndarray | None = None, robots: np.ndarray | None = None,
-                   present: np.ndarray | None = None, d0_radius: float = 0.0,
-                   t_start: float = 0.0, t_end: float | None = None) -> tuple[np.ndarray, TargetState]:
-    """Advance the target by one control period dt = k·h, from t_start to t_end (= t_start + dt).
+def physics_instants(h: float, k: int, t_start: float, t_end: float) -> np.ndarray:
+    """The k physics instants t_start + j·h, j = 1 … k, of a control period, the last exactly
+    ``t_end`` (the next control instant, without the rounding of k·h)."""
+    times = t_start + np.arange(1, k + 1, dtype=np.float64) * h
+    times[-1] = t_end
+    return times
 
-    Returns its positions at the k physics instants (k, B, 2) (the last one is the new position)
-    and the new state. ``constant`` and ``circle`` are closed forms in the time since the start
+
+def advance_target(motion: TargetMotion, tgt: TargetState, times: np.ndarray, h: float,
+                   increments: np.ndarray | None = None, evaders: Evaders | None = None,
+                   d0_radius: float = 0.0) -> tuple[np.ndarray, TargetState]:
+    """Advance the target over one control period, through the k physics instants ``times``
+    (``physics_instants``) at the physics step h.
+
+    Returns its positions at those instants (k, B, 2) (the last one is the new position) and
+    the new state. ``constant`` and ``circle`` are closed forms in the time since the start
     (no drift over long episodes: p(t) = p(0) + v·t, β(t) = β(0) + (s/ρ)·t); ``random_walk``
-    and ``evasive`` integrate at h. ``increments`` (B, k): the random walk's standard normal draws;
-    ``robots`` (k, B, n, 2) and ``present`` (k, B, n): the robots at the start of each physics
-    step (``evasive`` flees those within ``d0_radius`` = 2R).
+    and ``evasive`` integrate at h. ``increments`` (B, k): the random walk's standard normal
+    draws; ``evaders``: the robots at the start of each physics step (``evasive`` flees those
+    within ``d0_radius`` = 2R).
     """
-    B = tgt.pos.shape[0]
-    s = motion.speed
-    times = t_start + np.arange(1, k + 1, dtype=np.float64) * h     # the physics instants
-    times[-1] = t_start + dt if t_end is None else t_end
+    B, k = tgt.pos.shape[0], len(times)
     kind = _KIND[motion.kind]
-    if kind in (0, 4) and robots is None:
+    if kind in (0, 4) and evaders is None:
         raise ValueError("the evasive target needs the robots' positions")
-    if robots is None:  # unused: arrays of the right types
-        robots, present = np.zeros((k, B, 0, 2)), np.zeros((k, B, 0), dtype=bool)
+    if evaders is None:  # unused: arrays of the right types
+        evaders = Evaders(np.zeros((k, B, 0, 2)), np.zeros((k, B, 0), dtype=bool))
+    else:
+        evaders = Evaders(np.asarray(evaders.robots, np.float64), evaders.present)
     traj = np.empty((k, B, 2))
-    new_pos, new_vel, new_phase = np.empty((B, 2)), np.empty((B, 2)), np.empty(B)
-    _target_kernel(kind, tgt.pos, tgt.vel, tgt.phase, tgt.centre, times, float(s), float(h), float(motion.radius),
-                   motion.clockwise, motion.heading_noise * np.sqrt(h),
-                   tgt.phase[:, None] if increments is None else np.asarray(increments, np.float64),
-                   increments is not None, motion.turn_rate * h, np.asarray(robots, np.float64), present,
-                   float(d0_radius), traj, new_pos, new_vel, new_phase)
+    new = TargetArrays(np.empty((B, 2)), np.empty((B, 2)), np.empty(B), tgt.centre)
+    p = TargetParams(kind, float(motion.speed), float(h), float(motion.radius), motion.clockwise,
+                     motion.heading_noise * np.sqrt(h), increments is not None, motion.turn_rate * h, float(d0_radius))
+    _target_kernel(p, TargetArrays(tgt.pos, tgt.vel, tgt.phase, tgt.centre), np.asarray(times, np.float64),
+                   tgt.phase[:, None] if increments is None else np.asarray(increments, np.float64), evaders, traj, new)
     if kind in (1, 3):  # closed forms: the phase and centre stay those of t = 0
-        return traj, TargetState(new_pos, tgt.vel if kind == 1 else new_vel, tgt.phase, tgt.centre)
-    return traj, TargetState(new_pos, new_vel, new_phase, tgt.centre)
+        return traj, TargetState(new.pos, tgt.vel if kind == 1 else new.vel, tgt.phase, tgt.centre)
+    return traj, TargetState(new.pos, new.vel, new.phase, tgt.centre)
