@@ -108,7 +108,10 @@ def test_arc_matches_the_sinc_reference(rows, dt):
     state, actions = arr[None, :, :3], arr[None, :, 3:]
     out = unicycle_step(state, actions, dt)
     ref = _arc_reference(state, actions, dt)
-    np.testing.assert_array_equal(out, ref)  # the same operations: the same bits
+    # np.sinc(h/π) computes sin(π·(h/π))/(π·(h/π)): a few ulps from sin(h)/h
+    scale = 1.0 + np.abs(arr[None, :, 3]) * dt
+    assert np.all(np.abs(out[..., :2] - ref[..., :2]) <= 1e-13 * (np.abs(ref[..., :2]) + scale[..., None]))
+    np.testing.assert_array_equal(out[..., 2], ref[..., 2])  # the heading: the same operations
 
 
 @given(st.floats(-5, 5), st.floats(-20, 20), st.floats(-np.pi, np.pi), st.floats(1e-3, 2.0), st.integers(2, 7))

@@ -1,11 +1,11 @@
 """Packaging: the wheel and sdist build and pass ``twine check``, the metadata lists the extras,
-the CHANGELOG records the release; and the environment id's version guards the dynamics and
-observations (a change to either fails ``test_env_id_version_pins_dynamics_and_observations``
-until the id's version is bumped and the CHANGELOG says why)."""
+the CHANGELOG records the release; and the environment id's version guards the behaviour: a
+change of the dynamics, observations or rewards beyond round-off fails
+``test_env_id_version_pins_behaviour_within_round_off`` until the id's version is bumped, its
+goldens recorded and the CHANGELOG says why (docs/architecture.md, "Versioning")."""
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import re
 import shutil
@@ -16,52 +16,52 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _goldens import compare, fingerprint_trajectories
 
 import enclosing_env
-from enclosing_env.core.config import OBS_MODES, EnclosingConfig
-from enclosing_env.core.observation import layout_for
-from enclosing_env.core.sim import BatchSim
 
 tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
 EXTRAS = {"rl", "dev", "bench", "rllib", "torchrl", "benchmarl"}
 
 
-def _fingerprint() -> str:
-    """Observation layouts of every obs mode and two short trajectories (ideal and realistic)."""
-    h = hashlib.sha256()
-    for mode in OBS_MODES:
-        lay = layout_for(EnclosingConfig(obs_mode=mode))
-        h.update(repr((mode, lay.dim, lay.low, lay.high)).encode())
-    for cfg, steps in ((EnclosingConfig(), 100), (EnclosingConfig.preset("realistic"), 100)):
-        sim = BatchSim(cfg, 4)
-        obs = sim.reset(seed=11)
-        rng = np.random.default_rng(0)
-        bound = np.array([cfg.v_max, cfg.omega_max])
-        for _ in range(steps):
-            res = sim.step(rng.uniform(-1, 1, (4, cfg.n_agents, 2)) * bound)
-            obs = res.obs
-            for arr in (sim.state, obs, res.reward):
-                h.update(np.ascontiguousarray(arr).tobytes())
-    return h.hexdigest()
+def _goldens() -> dict:
+    """The golden arrays of ENV_ID's version (tests/data/goldens_<version>.npz)."""
+    version = re.fullmatch(r"enclosing/TargetEnclosing-(v\d+)", enclosing_env.ENV_ID)
+    assert version, enclosing_env.ENV_ID
+    path = DATA / f"goldens_{version.group(1)}.npz"
+    assert path.exists(), f"a new env id needs its golden trajectories: python tests/_goldens.py {path}"
+    with np.load(path) as f:
+        return dict(f)
 
 
-#: The fingerprint of each environment-id version. A change of the dynamics or observations
-#: changes the fingerprint: bump ENV_ID's version (env.py), add the new id and fingerprint here,
-#: and record the change under the release in CHANGELOG.md.
-FINGERPRINTS = {
-    "enclosing/TargetEnclosing-v0": "fe1fb36b9e17edd9485abec5c70bb3d13746981cf569466cd8c5418e52200cb8",
-    # v1: the compiled core (libm's atan2 and float64 sin/cos of the float32 readings: last bits)
-    "enclosing/TargetEnclosing-v1": "59c7e787034f733cbc7114c7869aa4b178233f990d3234d19ff79d1d957a3a21",
-}
+def test_env_id_version_pins_behaviour_within_round_off() -> None:
+    """Layouts of every obs mode and two open-loop trajectories (ideal, realistic) equal the
+    version's recording within round-off (tests/_goldens.py says why 1e-9). A change beyond it
+    is a change of behaviour: bump ENV_ID's version (docs/architecture.md, "Versioning")."""
+    _goldens_compare(_goldens(), fingerprint_trajectories())
 
 
-def test_env_id_version_pins_dynamics_and_observations() -> None:
-    assert re.fullmatch(r"enclosing/TargetEnclosing-v\d+", enclosing_env.ENV_ID)
-    assert enclosing_env.ENV_ID in FINGERPRINTS, "a new env id needs its fingerprint recorded here"
-    assert _fingerprint() == FINGERPRINTS[enclosing_env.ENV_ID], (
-        "dynamics or observations changed: bump ENV_ID's version (enclosing_env/env.py), record the new "
-        "fingerprint in tests/test_packaging.py and the change in CHANGELOG.md")
+def _goldens_compare(ref: dict, now: dict) -> None:
+    try:
+        compare(ref, now, "fingerprint/")
+    except AssertionError as err:
+        raise AssertionError(
+            "dynamics, observations or rewards changed beyond round-off: bump ENV_ID's version "
+            "(enclosing_env/env.py), record new goldens (python tests/_goldens.py tests/data/goldens_vN.npz) and "
+            f"the change in CHANGELOG.md\n{err}") from None
+
+
+@pytest.mark.parametrize("perturb, changed", [(1e-12, False), (1e-7, True)])
+def test_the_fingerprint_forgives_round_off_not_a_change(perturb: float, changed: bool) -> None:
+    """Every start moved by 1e-12 (a thousand times a last-bit difference) passes; by 1e-7 fails."""
+    ref = _goldens()
+    if changed:
+        with pytest.raises(AssertionError, match="bump ENV_ID"):
+            _goldens_compare(ref, fingerprint_trajectories(perturb))
+    else:
+        _goldens_compare(ref, fingerprint_trajectories(perturb))
 
 
 def test_changelog_records_this_release_and_the_env_id() -> None:

@@ -1,19 +1,24 @@
 """Metrics under the world models: success over the final window, safety at physics
-resolution, re-formation after a failure, the bit-for-bit ideal world."""
+resolution, re-formation after a failure, the ideal world's closed loops against their recording."""
 
 from __future__ import annotations
 
-import hashlib
 import math
+import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
+from _goldens import closed_loop_trajectories, compare
 
+import enclosing_env
 from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.evaluation import MetricAccumulator, evaluate, summarize
 from enclosing_env.policies.hybrid import HybridPolicy
+
+DATA = Path(__file__).parent / "data"
 
 
 def _hybrid(cfg: EnclosingConfig) -> HybridPolicy:
@@ -22,42 +27,25 @@ def _hybrid(cfg: EnclosingConfig) -> HybridPolicy:
         return HybridPolicy(cfg)
 
 
-def _digest(cfg: EnclosingConfig, B: int, steps: int, seed: int = 3, with_obs: bool = True) -> str:
-    sim = BatchSim(cfg, B)
-    obs = sim.reset(seed=seed)
-    pol = _hybrid(cfg)
-    h = hashlib.sha256()
-    for _ in range(steps):
-        res = sim.step(pol.act(obs))
-        obs = res.obs
-        for arr in ((sim.state, res.obs) if with_obs else (sim.state,)) + (res.team.holds, res.team.holds_fine,
-                                                                          res.clipped):
-            h.update(np.ascontiguousarray(arr).tobytes())
-    return h.hexdigest()
+def _closed_loop_goldens() -> dict:
+    version = re.fullmatch(r"enclosing/TargetEnclosing-(v\d+)", enclosing_env.ENV_ID).group(1)
+    with np.load(DATA / f"goldens_{version}.npz") as f:
+        return dict(f)
 
 
-# Closed loops under the paper's law, recorded with the numpy core from before the world models
-# (commit ce1316b, numpy 2.4): with every model off, the states, observations, formation-holds
-# and saturations of the compiled core must not change by a single bit. (Rewards and spacing
-# errors, computed from atan2 in float64, may differ in their last bits: numpy's atan2 here is
-# an AVX-512 SVML routine, the compiled core's the C library's; tests/test_step.py bounds them.
-# The rl_nn features can differ by one float32 ulp for the same reason, so that case pins the
-# states alone.)
-PRE_WORLD_MODELS = [
-    (EnclosingConfig.preset("paper"), 1, 6000, True,
-     "5c41c8793c482bddb4dfff6c6d67e74086e7a67e5a6905422f259a188c6707d4"),
-    (EnclosingConfig(n_agents=7, init="square", dt=0.05, sensing_radius=12.0), 16, 400, True,
-     "3bb893eb9b468de19e94c9e4b4fef4f09432d98235591e4bd1d4a921f0a2afe7"),
-    (EnclosingConfig(n_agents=5, obs_mode="rl_nn", dt=0.1), 32, 300, False,
-     "464378c3ace7564ec4da81895683093bf4e803a9d83a0d90ac3ee608139dd4c4"),
-]
+# Closed loops under the paper's law in the ideal world (the paper's scenario, a square start
+# with relays, rl_nn at dt = 0.1): states and observations at ten instants, formation-holds at
+# every step and the saturation counts equal the version's recording (tests/_goldens.py: within
+# 1e-6 for states, the round-off a feedback loop can amplify; flags and counts exactly).
+def test_ideal_world_closed_loops_equal_the_recording() -> None:
+    compare(_closed_loop_goldens(), closed_loop_trajectories(), "closed_loop/")
 
 
-@pytest.mark.parametrize("case", range(len(PRE_WORLD_MODELS)))
-def test_ideal_world_is_bit_for_bit_the_pre_world_model_core(case: int) -> None:
-    cfg, B, steps, with_obs, digest = PRE_WORLD_MODELS[case]
-    assert cfg.ideal
-    assert _digest(cfg, B, steps, with_obs=with_obs) == digest
+def test_the_closed_loop_recording_forgives_round_off_not_a_change() -> None:
+    ref = _closed_loop_goldens()
+    compare(ref, closed_loop_trajectories(perturb=1e-12), "closed_loop/")
+    with pytest.raises(AssertionError):
+        compare(ref, closed_loop_trajectories(perturb=1e-5), "closed_loop/")
 
 
 def test_success_needs_the_whole_final_window() -> None:

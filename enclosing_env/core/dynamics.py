@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import PI, TWO_PI, inline, kernel, prange, wrap
+from .jit import TWO_PI, inline, kernel, prange, wrap
 
 __all__ = ["TWO_PI", "wrap_angle", "saturate", "saturate_to", "unicycle_step"]
-
-_EPS = float(np.finfo(np.float64).eps)  # np.sinc's stand-in for 0
-
 
 # ------------------------------------------------------------------ shared helpers
 @inline
@@ -131,18 +128,20 @@ def _rows(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
 
 # ------------------------------------------------------------------ the arc
 @inline
+def _sinc(h: float) -> float:
+    """sin(h)/h, 1 at h = 0."""
+    return np.sin(h) / h if h != 0.0 else 1.0
+
+
+@inline
 def _arc(x: float, y: float, th: float, v: float, w: float, tau: float) -> tuple[float, float, float]:
     """One exact ZOH step of eq. (1) over τ: (x⁺, y⁺, θ⁺).
 
     With h = ω·τ/2: x⁺ = x + v·τ·sinc(h)·cos(θ + h), y⁺ = y + v·τ·sinc(h)·sin(θ + h),
-    θ⁺ = wrap(θ + ω·τ); sinc(h) = sin(h)/h with h = π·(h/π), ε where h = 0 (np.sinc's
-    operations, so the bits are those of ``np.sinc(h / π)``).
+    θ⁺ = wrap(θ + ω·τ), sinc(h) = sin(h)/h (1 at h = 0).
     """
     h = 0.5 * tau * w
-    s = PI * (h / PI)
-    if s == 0.0:
-        s = _EPS
-    chord = v * tau * (np.sin(s) / s)
+    chord = v * tau * _sinc(h)
     mid = th + h
     return x + chord * np.cos(mid), y + chord * np.sin(mid), wrap(th + w * tau)
 

@@ -124,10 +124,7 @@ def _escape(tx: float, ty: float, robots: np.ndarray, present: np.ndarray, radiu
         near = present[j] and d <= radius and d > 0.0
         ux = dx / (d if d > 0.0 else 1.0) if near else 0.0
         uy = dy / (d if d > 0.0 else 1.0) if near else 0.0
-        if j == 0:  # the sum starts from the first term, as numpy's reduction does
-            mx, my = ux, uy
-        else:
-            mx, my = mx + ux, my + uy
+        mx, my = mx + ux, my + uy
         near_any = near_any or near
     return np.arctan2(-my, -mx), near_any and (mx != 0.0 or my != 0.0)
 
