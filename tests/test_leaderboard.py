@@ -144,6 +144,7 @@ def test_command_refuses_a_bad_policy_before_running(capsys, tmp_path) -> None:
     assert not (tmp_path / "lb").exists()
 
 
+@pytest.mark.slow
 def test_ray_gives_the_rows_of_a_local_run(monkeypatch) -> None:
     pytest.importorskip("ray")
     # local Ray workers import this checkout (they inherit the environment of the driver)

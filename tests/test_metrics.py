@@ -69,7 +69,7 @@ def _brute_min(pos, present=None):
     return best
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 32, 33, 100, BIG])
+@pytest.mark.parametrize("n", [1, 2, 3, 32, 33, 100, pytest.param(BIG, marks=pytest.mark.slow)])
 def test_min_pairwise_distance_exact_with_and_without_present(rng, n):
     pos = rng.normal(size=(4, n, 2)) * np.array([1e-3, 1.0, 1e3, 1.0])[:, None, None]
     pos[3, :, 0] = 0.0  # all on one vertical line: the sweep in x cannot prune

@@ -423,6 +423,7 @@ def test_the_radial_integral_adds_up_the_offset_from_the_circle_within_its_band(
     np.testing.assert_allclose(seen[:, lay["d_target"]], np.asarray(sim.measurements.d).reshape(-1), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_the_radial_integral_removes_the_two_robot_offset_of_the_learned_law():
     from enclosing_env.training.sb3 import load_controller
     from enclosing_env.training.task import evaluation_config

@@ -553,6 +553,7 @@ def check_reach(res: dict[str, np.ndarray]) -> None:
     assert not res["left_s"].any(), "a robot left S after reaching it"
 
 
+@pytest.mark.slow
 def test_theorems_3_4_3_5_grid_over_S0() -> None:
     """Every cell of S0 \\ S on a grid (boundaries of S0 included) reaches S, without leaving S0.
     With admissible gains the saturation never acts; the paper's k1 = 0.4 makes it act at

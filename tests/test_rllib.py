@@ -176,6 +176,7 @@ def test_per_robot_policies_option():
         pol.act(np.zeros((3, 23), np.float32))
 
 
+@pytest.mark.slow
 def test_train_on_two_env_runners_and_evaluate(local_ray, tmp_path, monkeypatch):
     from enclosing_env.cli import main
     from enclosing_env.evaluation import METRIC_COLUMNS

@@ -162,6 +162,7 @@ def test_benchmarl_task_matches_the_projects_rl_task():
     assert EnclosingConfig.from_kwargs(**RL_TASK) == training_config()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
 def test_benchmarl_short_run(algorithm, tmp_path):
     pytest.importorskip("benchmarl")
