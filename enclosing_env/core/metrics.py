@@ -72,8 +72,8 @@ class TeamParams(NamedTuple):
 
 
 class TeamInputs(NamedTuple):
-    """The measurements the team's metrics read, rows (n,) of one environment or (B, n)
-    (``sensing.SenseRows`` has the same fields and serves as well)."""
+    """The measurements the team's metrics read, each (B, n) (``sensing.SenseRows`` has the
+    same fields and serves as well)."""
 
     psi_minus: np.ndarray
     has_neighbour: np.ndarray
@@ -83,14 +83,15 @@ class TeamInputs(NamedTuple):
 
 
 @inline
-def _team_row(m: TeamInputs, alive: np.ndarray, masked: bool,
+def _team_row(m: TeamInputs, b: int, alive: np.ndarray, masked: bool,
               p: TeamParams) -> tuple[float, float, float, bool, bool, bool]:
-    """(e_ψ, e_y, e_θ, all in range, holds at tol, holds at tol_fine) of one environment.
+    """(e_ψ, e_y, e_θ, all in range, holds at tol, holds at tol_fine) of environment b
+    (``alive``: its row).
 
     ``masked``: over the alive robots only, e_ψ against 2π/n_alive, "all in range" meaning every
     alive robot (and at least one alive); else over every robot against 2π/n_agents.
     """
-    psi_minus, has, in_range, y_e, theta_e = m.psi_minus, m.has_neighbour, m.in_range, m.y_e, m.theta_e
+    psi_minus, has, in_range, y_e, theta_e = m.psi_minus[b], m.has_neighbour[b], m.in_range[b], m.y_e[b], m.theta_e[b]
     n = psi_minus.shape[0]
     e_y = 0.0
     e_theta = 0.0
@@ -139,8 +140,7 @@ def _team_kernel(m, alive, masked, p):  # pragma: no cover - compiled
     F = np.empty((3, B))
     Bo = np.empty((3, B), dtype=np.bool_)
     for b in prange(B):
-        rows = TeamInputs(m.psi_minus[b], m.has_neighbour[b], m.in_range[b], m.y_e[b], m.theta_e[b])
-        F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(rows, alive[pick(b, masked)], masked, p)
+        F[0, b], F[1, b], F[2, b], Bo[0, b], Bo[1, b], Bo[2, b] = _team_row(m, b, alive[pick(b, masked)], masked, p)
     return F, Bo
 
 

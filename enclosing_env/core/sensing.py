@@ -615,7 +615,7 @@ class SenseParams(NamedTuple):
 
 
 class Roles(NamedTuple):
-    """Who takes part, for one environment (or, in a kernel's arguments, (1, n) or (B, n))."""
+    """Who takes part: masks (B, n), or the empty (1, 0) mask where every robot does."""
 
     members: np.ndarray     # in the neighbour sets and relays (read only where ``masked``)
     masked: bool
@@ -624,9 +624,11 @@ class Roles(NamedTuple):
 
 
 class SenseRows(NamedTuple):
-    """``sense``'s output for one environment (rows (n,)) or the batch ((B, n)): views of three
-    packed buffers (floats, booleans, indices) allocated at once, in this field order
-    (``_sense_rows`` and ``sense_rows`` are the one place that maps planes to names)."""
+    """``sense``'s output for the batch, each (B, n): views of three packed buffers (floats,
+    booleans, indices) allocated at once, in this field order (``_sense_rows`` and
+    ``sense_rows`` are the one place that maps planes to names). Made once per kernel call:
+    row functions take it with an environment index b (a record of per-environment views made
+    inside the loop over environments costs the step a third of its time)."""
 
     phi: np.ndarray
     d: np.ndarray
@@ -665,7 +667,7 @@ F_PLANES, B_PLANES, I_PLANES = 15, 7, 8  # SenseRows' float, boolean and index f
 
 @inline
 def _sense_rows(F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> SenseRows:
-    """The named views of the packed buffers F (15, …), Bo (7, …), I (8, …)."""
+    """The named views of the packed buffers F (15, B, n), Bo (7, B, n), I (8, B, n)."""
     return SenseRows(F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8], F[9], F[10], F[11], F[12], F[13], F[14],
                      Bo[0], Bo[1], Bo[2], Bo[3], Bo[4], Bo[5], Bo[6],
                      I[0], I[1], I[2], I[3], I[4], I[5], I[6], I[7])
@@ -677,26 +679,36 @@ def sense_rows(F: np.ndarray, Bo: np.ndarray, I: np.ndarray) -> SenseRows:
 
 
 @inline
-def _sense_row(q: np.ndarray, tx: float, ty: float, p: SenseParams, who: Roles, r: SenseRows) -> None:
-    """``sense`` for one environment: robots q (n, 3), the target at (tx, ty), into the rows r."""
-    n = q.shape[0]
-    _geometry_row(q, tx, ty, r.phi, r.d, r.alpha)
-    for i in range(n):
-        r.y_e[i], r.theta_e[i] = _orbit_error(r.d[i], r.alpha[i], p.R)
-        r.in_d0[i], r.in_range[i] = _range_flag(r.d[i], p.R, p.r0)
-        r.target_sensed[i] = r.d[i] <= p.sensing_radius
-        r.member[i] = r.in_range[i] and (not who.masked or who.members[i])
-    # the angle scratch: the nearest robot's distance row (written later, if at all)
-    _separation_row(r.phi, r.member, SeparationRows(r.psi_minus, r.psi_plus, r.has_neighbour, r.next_idx, r.prev_idx),
-                    (r.nearest_dist, r.order, r.work))
-    _relay_row(q, r.target_sensed, who.members, who.masked, p.sensing_radius,
-               RelayRows(r.relay, r.relay_idx, r.relay_dist, r.relay_bearing), (r.hops, r.queue))
-    if p.nearest:
-        _nearest_row(q, who.present, who.pmasked, p.sensing_radius, r.nearest, r.nearest_dist, r.nearest_bearing,
-                     r.nearest_idx)
-    if p.neighbours:
-        _neighbours_row(q, r.has_neighbour, r.next_idx, r.prev_idx, r.ahead_dist, r.ahead_bearing, r.behind_dist,
-                        r.behind_bearing)
+def _sense_envs(state: np.ndarray, tgt: np.ndarray, p: SenseParams, who: Roles, r: SenseRows) -> None:
+    """``sense`` for every environment: robots ``state`` (B, n, 3), the target ``tgt`` (1, 2)
+    or (B, 2) (row b, or row 0 for every b), into r. One loop over the environments here, the
+    record passed in once: a record of 30 arrays passed to a function per environment costs
+    numba a reference count per array and environment, a third of the ideal world's step."""
+    B, n = state.shape[0], state.shape[1]
+    moving = tgt.shape[0] == B and B > 1
+    for b in prange(B):
+        q = state[b]
+        t = pick(b, moving)
+        members, present = who.members[pick(b, who.masked)], who.present[pick(b, who.pmasked)]
+        _geometry_row(q, tgt[t, 0], tgt[t, 1], r.phi[b], r.d[b], r.alpha[b])
+        for i in range(n):
+            r.y_e[b, i], r.theta_e[b, i] = _orbit_error(r.d[b, i], r.alpha[b, i], p.R)
+            r.in_d0[b, i], r.in_range[b, i] = _range_flag(r.d[b, i], p.R, p.r0)
+            r.target_sensed[b, i] = r.d[b, i] <= p.sensing_radius
+            r.member[b, i] = r.in_range[b, i] and (not who.masked or members[i])
+        # the angle scratch: the nearest robot's distance row (written later, if at all)
+        _separation_row(r.phi[b], r.member[b],
+                        SeparationRows(r.psi_minus[b], r.psi_plus[b], r.has_neighbour[b], r.next_idx[b],
+                                       r.prev_idx[b]),
+                        (r.nearest_dist[b], r.order[b], r.work[b]))
+        _relay_row(q, r.target_sensed[b], members, who.masked, p.sensing_radius,
+                   RelayRows(r.relay[b], r.relay_idx[b], r.relay_dist[b], r.relay_bearing[b]), (r.hops[b], r.queue[b]))
+        if p.nearest:
+            _nearest_row(q, present, who.pmasked, p.sensing_radius, r.nearest[b], r.nearest_dist[b],
+                         r.nearest_bearing[b], r.nearest_idx[b])
+        if p.neighbours:
+            _neighbours_row(q, r.has_neighbour[b], r.next_idx[b], r.prev_idx[b], r.ahead_dist[b],
+                            r.ahead_bearing[b], r.behind_dist[b], r.behind_bearing[b])
 
 
 @kernel
@@ -705,11 +717,7 @@ def _sense_kernel(state, tgt, p, who):  # pragma: no cover - compiled
     F = np.empty((F_PLANES, B, n))
     Bo = np.empty((B_PLANES, B, n), dtype=np.bool_)
     I = np.empty((I_PLANES, B, n), dtype=np.int64)
-    moving = tgt.shape[0] == B and B > 1
-    for b in prange(B):
-        t = pick(b, moving)
-        row_roles = Roles(who.members[pick(b, who.masked)], who.masked, who.present[pick(b, who.pmasked)], who.pmasked)
-        _sense_row(state[b], tgt[t, 0], tgt[t, 1], p, row_roles, _sense_rows(F[:, b], Bo[:, b], I[:, b]))
+    _sense_envs(state, tgt, p, who, _sense_rows(F, Bo, I))
     return F, Bo, I
 
 

@@ -33,6 +33,7 @@ from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
 from .jit import inline, kernel, pick, prange, threads
 from .metrics import (
+    TeamInputs,
     TeamMetrics,
     TeamParams,
     _min_distance_row,
@@ -67,7 +68,7 @@ from .sensing import (
     Roles,
     SenseParams,
     _range_flag,
-    _sense_row,
+    _sense_envs,
     _sense_rows,
     measurements_from_rows,
     range_flags,
@@ -338,15 +339,25 @@ _BATCH_AXIS = FusedOutputs(0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 0)
 
 
 @inline
-def _saturated(a: np.ndarray, bound: np.ndarray) -> tuple[float, float, bool]:
+def _saturated(v: float, w: float, v_max: float, w_max: float) -> tuple[float, float, bool]:
     """(v, ω) clipped to [−v̄, v̄] × [−ω̄, ω̄] and whether that changed them (eq. (1)'s bounds)."""
-    v = _clip(a[0], -bound[0], bound[0])
-    w = _clip(a[1], -bound[1], bound[1])
-    return v, w, v != a[0] or w != a[1]
+    vc = _clip(v, -v_max, v_max)
+    wc = _clip(w, -w_max, w_max)
+    return vc, wc, vc != v or wc != w
+
+
+class TraceRows(NamedTuple):
+    """Where ``_trace_row`` writes: positions (k, B, n, 2), D0 and Z0 flags (k, B, n), the
+    minimum pairwise distance (k, B)."""
+
+    pos: np.ndarray
+    in_d0: np.ndarray
+    in_z0: np.ndarray
+    md: np.ndarray
 
 
 @inline
-def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParams, out: FusedOutputs, b: int,
+def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParams, tr: TraceRows, b: int,
                nobody: np.ndarray) -> float:
     """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
     then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
@@ -354,7 +365,7 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParam
     n = q0.shape[0]
     md = np.inf
     for j in range(p.k):
-        pos = out.trace_pos[j, b]
+        pos = tr.pos[j, b]
         for i in range(n):
             if j == p.k - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
@@ -362,68 +373,76 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParam
                 x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p.h)
                 pos[i, 0], pos[i, 1] = x, y
             in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p.tx, pos[i, 1] - p.ty), p.sense.R, p.sense.r0)
-            out.trace_in_d0[j, b, i] = in_d0
-            out.trace_in_z0[j, b, i] = in_d0 and not in_rng
+            tr.in_d0[j, b, i] = in_d0
+            tr.in_z0[j, b, i] = in_d0 and not in_rng
         mj = _min_distance_row(pos, nobody, False)
-        out.trace_md[j, b] = mj
+        tr.md[j, b] = mj
         if mj < md or mj != mj:
             md = mj
     return md
 
 
 @inline
-def _observe_row(o: np.ndarray, r: Any, i: int, p: FusedParams) -> None:
-    """Robot i's observation into o (float32) from the true rows r (``SenseRows``)."""
-    o[:] = 0.0
-    near = p.sense.nearest and r.nearest[i]
-    _robot_obs(o, p.obs_mode, p.sense.R,
-               ObsInputs(r.in_range[i], r.target_sensed[i], r.d[i], r.alpha[i], r.has_neighbour[i], r.psi_minus[i],
-                         r.psi_plus[i], r.relay[i], r.relay_dist[i], r.relay_bearing[i], near, r.nearest_dist[i],
-                         r.nearest_bearing[i]))
+def _extra_columns(o: np.ndarray, p: FusedParams, nearest: tuple, neighbours: tuple) -> None:
+    """The "nearest" (flag, distance, bearing) and "neighbours" (ahead and behind distance and
+    bearing) obs_extras groups into o, where the layout has them."""
     if p.nearest_col >= 0:
-        o[p.nearest_col] = np.float32(1.0 if r.nearest[i] else 0.0)
-        o[p.nearest_col + 1] = np.float32(r.nearest_dist[i])
-        o[p.nearest_col + 2] = np.float32(r.nearest_bearing[i])
+        for c in range(3):
+            o[p.nearest_col + c] = np.float32(nearest[c])
     if p.neighbours_col >= 0:
-        o[p.neighbours_col] = np.float32(r.ahead_dist[i])
-        o[p.neighbours_col + 1] = np.float32(r.ahead_bearing[i])
-        o[p.neighbours_col + 2] = np.float32(r.behind_dist[i])
-        o[p.neighbours_col + 3] = np.float32(r.behind_bearing[i])
+        for c in range(4):
+            o[p.neighbours_col + c] = np.float32(neighbours[c])
 
 
 @kernel
 def _fused_kernel(x, p, out):  # pragma: no cover - compiled
     """The ideal world's step for every environment: ``FusedInputs`` x, ``FusedParams`` p, into
-    ``FusedOutputs`` out; the stages of ``staged_step``, one environment at a time."""
+    ``FusedOutputs`` out; the stages of ``staged_step``. Records of many arrays are used here
+    and passed to the row functions whole only once per call (see ``sensing._sense_envs``)."""
     B, n = x.robots.shape[0], x.robots.shape[1]
     own_bounds = x.bounds.shape[0] > 1
-    nobody = np.zeros(0, dtype=np.bool_)
-    everyone = Roles(nobody, False, nobody, False)
+    nobody = np.zeros((1, 0), dtype=np.bool_)
+    tr = TraceRows(out.trace_pos, out.trace_in_d0, out.trace_in_z0, out.trace_md)
     for b in prange(B):
         q0, q, applied = x.robots[b], out.robots[b], out.applied[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
-            v, w, hit = _saturated(x.actions[b, i], x.bounds[pick(b, own_bounds), pick(i, own_bounds)])
+            bound = x.bounds[pick(b, own_bounds), pick(i, own_bounds)]
+            a = x.actions[b, i]
+            v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
             applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
             q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p.dt)
-        # 4. the physics trace
-        md = _trace_row(q0, q, applied, p, out, b, nobody)
-        # 5. truth at the new instant, the team's metrics
-        r = _sense_rows(out.sense_f[:, b], out.sense_b[:, b], out.sense_i[:, b])
-        _sense_row(q, p.tx, p.ty, p.sense, everyone, r)
+        # 4. the physics trace (its minimum distance is the team's)
+        out.team_f[3, b] = _trace_row(q0, q, applied, p, tr, b, nobody[0])
+    # 5. truth at the new instant
+    r = _sense_rows(out.sense_f, out.sense_b, out.sense_i)
+    target = np.empty((1, 2))
+    target[0, 0], target[0, 1] = p.tx, p.ty
+    _sense_envs(out.robots, target, p.sense, Roles(nobody, False, nobody, False), r)
+    team = TeamInputs(r.psi_minus, r.has_neighbour, r.in_range, r.y_e, r.theta_e)
+    for b in prange(B):
+        # the team's metrics
         tf, tb = out.team_f, out.team_b
-        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(r, nobody, False, p.team)
-        tf[3, b] = md
+        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(team, b, nobody[0], False, p.team)
         # the reward, 6. the observation
         for i in range(n):
-            rw = _robot_reward(RewardInputs(r.y_e[i], r.theta_e[i], r.in_range[i], r.has_neighbour[i], r.psi_minus[i],
-                                            r.psi_plus[i], r.in_d0[i], r.d[i], x.last_d[b, i], applied[i, 0],
-                                            p.sense.nearest and r.nearest[i], r.nearest_dist[i]),
+            near = p.sense.nearest and r.nearest[b, i]
+            rw = _robot_reward(RewardInputs(r.y_e[b, i], r.theta_e[b, i], r.in_range[b, i], r.has_neighbour[b, i],
+                                            r.psi_minus[b, i], r.psi_plus[b, i], r.in_d0[b, i], r.d[b, i],
+                                            x.last_d[b, i], out.applied[b, i, 0], near, r.nearest_dist[b, i]),
                                float(p.team.n_agents), True, p.reward)
             for c in range(len(rw)):
                 out.components[c, b, i] = rw[c]
             out.reward[b, i] = _total(rw, p.weights)
-            _observe_row(out.obs[b, i], r, i, p)
+            o = out.obs[b, i]
+            o[:] = 0.0
+            _robot_obs(o, p.obs_mode, p.sense.R,
+                       ObsInputs(r.in_range[b, i], r.target_sensed[b, i], r.d[b, i], r.alpha[b, i],
+                                 r.has_neighbour[b, i], r.psi_minus[b, i], r.psi_plus[b, i], r.relay[b, i],
+                                 r.relay_dist[b, i], r.relay_bearing[b, i], near, r.nearest_dist[b, i],
+                                 r.nearest_bearing[b, i]))
+            _extra_columns(o, p, (1.0 if r.nearest[b, i] else 0.0, r.nearest_dist[b, i], r.nearest_bearing[b, i]),
+                           (r.ahead_dist[b, i], r.ahead_bearing[b, i], r.behind_dist[b, i], r.behind_bearing[b, i]))
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
