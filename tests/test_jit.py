@@ -102,8 +102,7 @@ def test_sliced_fused_step_is_the_whole_batch_step():
     P = sim.plan
     assert P.fused
     x = core_step.FusedInputs(sim.world.robots, actions, P.bound3, sim.world.last_d)
-    whole = core_step._fused_outputs(P, 257, config.n_agents)
-    core_step._fused_kernel(x, P.params, whole)
+    whole = core_step.run_fused(P, x)
     sliced = core_step._fused_sliced(P, x, 3)
 
     def results(out):  # what a step exposes (the sense rows' scratch is the kernel's own)

@@ -65,16 +65,14 @@ def _fused(P: core_step.Plan, state, actions: np.ndarray, target: np.ndarray | N
     Bn = state.robots.shape[:2]
     bounds = P.bound3 if state.bounds is None else state.bounds
     if target is None:
-        out = core_step._fused_outputs(P, *Bn)
-        core_step._fused_kernel(core_step.FusedInputs(state.robots, actions, bounds, state.last_d), P.params, out)
-        return out
+        return core_step.run_fused(P, core_step.FusedInputs(state.robots, actions, bounds, state.last_d))
     parts = []
     for b in range(Bn[0]):
-        out = core_step._fused_outputs(P, 1, Bn[1])
         x = core_step.FusedInputs(state.robots[b:b + 1], actions[b:b + 1],
                                   bounds if bounds.shape[0] == 1 else bounds[b:b + 1], state.last_d[b:b + 1])
-        core_step._fused_kernel(x, P.params._replace(tx=float(target[b, 0]), ty=float(target[b, 1])), out)
-        parts.append(out)
+        params = P.params.copy()
+        params[0]["tx"], params[0]["ty"] = target[b]
+        parts.append(core_step.run_fused(P, x, params))
     return core_step.FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax)
                                         for j, ax in enumerate(core_step._BATCH_AXIS))
 

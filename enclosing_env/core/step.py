@@ -56,7 +56,6 @@ from .reward import (
     _robot_reward,
     _total,
     reward_components,
-    reward_params,
     total_reward,
 )
 from .scenarios import initial_states
@@ -79,22 +78,29 @@ from .sensing import (
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import BLOCK, Root, per_episode, purpose_rng
 
-
-class FusedParams(NamedTuple):
-    """The configuration as the fused ideal-world kernel reads it."""
-
-    k: int                      # physics steps per control period
-    h: float                    # the physics step (s)
-    dt: float                   # the control period (s)
-    tx: float                   # the target, at rest
-    ty: float
-    sense: SenseParams
-    team: TeamParams
-    reward: RewardParams
-    weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
-    obs_mode: int               # observation.OBS_MODES' code
-    nearest_col: int            # the first column of the "nearest" obs_extras group (−1: none)
-    neighbours_col: int         # ... of the "neighbours" group (−1: none)
+#: The configuration as the fused ideal-world kernel reads it: one numpy record (named fields;
+#: numba reads a record array as fast as any array, where a tuple of twenty scalars would cost
+#: the B = 1 step a tenth of its time to unbox).
+FUSED_PARAMS = np.dtype([
+    ("k", np.int64),                # physics steps per control period
+    ("h", np.float64),              # the physics step (s)
+    ("dt", np.float64),             # the control period (s)
+    ("tx", np.float64),             # the target, at rest
+    ("ty", np.float64),
+    ("R", np.float64),              # the desired orbit radius
+    ("r0", np.float64),             # Z0's radius
+    ("sensing_radius", np.float64),
+    ("nearest", np.bool_),          # the nearest robot is measured
+    ("neighbours", np.bool_),       # the two angular neighbours are measured
+    ("n_agents", np.int64),
+    ("tol", np.float64),            # the formation-holds tolerances
+    ("tol_fine", np.float64),
+    ("closing_scale", np.float64),  # v̄·dt: the progress reward's scale
+    ("speed_ref", np.float64),      # the speed floor's reference speed
+    ("obs_mode", np.int64),         # observation.OBS_MODES' code
+    ("nearest_col", np.int64),      # the first column of the "nearest" obs_extras group (−1: none)
+    ("neighbours_col", np.int64),   # ... of the "neighbours" group (−1: none)
+])
 
 
 @dataclass(frozen=True)
@@ -112,7 +118,8 @@ class Plan:
     moving: bool
     static_target: tuple[float, float]
     fused: bool                 # the ideal world: one kernel (``_fused_kernel``)
-    params: FusedParams
+    params: np.ndarray          # (1,) FUSED_PARAMS
+    weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
     traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
 
@@ -126,17 +133,20 @@ def make_plan(config: EnclosingConfig) -> Plan:
     bound.flags.writeable = False
     nearest = config.obs_mode == "rl_nn" or config.reward_weights.proximity > 0 or "nearest" in config.obs_extras
     neighbours = "neighbours" in config.obs_extras
-    tx, ty = config.target
-    sp = SenseParams(float(config.R), float(config.r0), float(config.sensing_radius), nearest, neighbours)
-    tp = TeamParams(config.n_agents, float(config.tol), float(config.tol_fine))
+    params = np.zeros(1, dtype=FUSED_PARAMS)
+    fields = dict(k=config.substeps, h=config.physics_step, dt=config.dt, tx=config.target[0], ty=config.target[1],
+                  R=config.R, r0=config.r0, sensing_radius=config.sensing_radius, nearest=nearest,
+                  neighbours=neighbours, n_agents=config.n_agents, tol=config.tol, tol_fine=config.tol_fine,
+                  closing_scale=config.v_max * config.dt, speed_ref=config.reward_weights.speed_ref,
+                  obs_mode=OBS_MODES[config.obs_mode],
+                  nearest_col=lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
+                  neighbours_col=lay["ahead_distance"] if neighbours else -1)
+    for name, value in fields.items():
+        params[0][name] = value
     # (writable, as the arrays a step creates: one compiled specialisation serves both)
     weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
-    params = FusedParams(config.substeps, float(config.physics_step), float(config.dt), float(tx), float(ty), sp, tp,
-                         reward_params(config), weights, OBS_MODES[config.obs_mode],
-                         lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
-                         lay["ahead_distance"] if neighbours else -1)
     return Plan(config, config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
-                config.target_motion.moving, config.target, _fused_eligible(config), params,
+                config.target_motion.moving, config.target, _fused_eligible(config), params, weights,
                 np.array([[[config.v_max, config.omega_max]]]))
 
 
@@ -357,7 +367,7 @@ class TraceRows(NamedTuple):
 
 
 @inline
-def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParams, tr: TraceRows, b: int,
+def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: TraceRows, b: int,
                nobody: np.ndarray) -> float:
     """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
     then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
@@ -372,7 +382,7 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParam
             else:
                 x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p.h)
                 pos[i, 0], pos[i, 1] = x, y
-            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p.tx, pos[i, 1] - p.ty), p.sense.R, p.sense.r0)
+            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p.tx, pos[i, 1] - p.ty), p.R, p.r0)
             tr.in_d0[j, b, i] = in_d0
             tr.in_z0[j, b, i] = in_d0 and not in_rng
         mj = _min_distance_row(pos, nobody, False)
@@ -383,7 +393,7 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: FusedParam
 
 
 @inline
-def _extra_columns(o: np.ndarray, p: FusedParams, nearest: tuple, neighbours: tuple) -> None:
+def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> None:
     """The "nearest" (flag, distance, bearing) and "neighbours" (ahead and behind distance and
     bearing) obs_extras groups into o, where the layout has them."""
     if p.nearest_col >= 0:
@@ -395,10 +405,15 @@ def _extra_columns(o: np.ndarray, p: FusedParams, nearest: tuple, neighbours: tu
 
 
 @kernel
-def _fused_kernel(x, p, out):  # pragma: no cover - compiled
-    """The ideal world's step for every environment: ``FusedInputs`` x, ``FusedParams`` p, into
-    ``FusedOutputs`` out; the stages of ``staged_step``. Records of many arrays are used here
-    and passed to the row functions whole only once per call (see ``sensing._sense_envs``)."""
+def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compiled
+    """The ideal world's step for every environment: ``FusedInputs`` and ``FusedOutputs`` (as
+    plain tuples: numba unboxes those faster than named ones), ``FUSED_PARAMS`` and the reward
+    weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
+    the row functions whole only once per call (see ``sensing._sense_envs``)."""
+    x, out, p = FusedInputs(*inputs), FusedOutputs(*outputs), params[0]
+    sense_p = SenseParams(p.R, p.r0, p.sensing_radius, p.nearest, p.neighbours)
+    team_p = TeamParams(p.n_agents, p.tol, p.tol_fine)
+    reward_p = RewardParams(p.n_agents, p.R, p.r0, p.closing_scale, p.speed_ref)
     B, n = x.robots.shape[0], x.robots.shape[1]
     own_bounds = x.bounds.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
@@ -418,25 +433,25 @@ def _fused_kernel(x, p, out):  # pragma: no cover - compiled
     r = _sense_rows(out.sense_f, out.sense_b, out.sense_i)
     target = np.empty((1, 2))
     target[0, 0], target[0, 1] = p.tx, p.ty
-    _sense_envs(out.robots, target, p.sense, Roles(nobody, False, nobody, False), r)
+    _sense_envs(out.robots, target, sense_p, Roles(nobody, False, nobody, False), r)
     team = TeamInputs(r.psi_minus, r.has_neighbour, r.in_range, r.y_e, r.theta_e)
     for b in prange(B):
         # the team's metrics
         tf, tb = out.team_f, out.team_b
-        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(team, b, nobody[0], False, p.team)
+        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(team, b, nobody[0], False, team_p)
         # the reward, 6. the observation
         for i in range(n):
-            near = p.sense.nearest and r.nearest[b, i]
+            near = p.nearest and r.nearest[b, i]
             rw = _robot_reward(RewardInputs(r.y_e[b, i], r.theta_e[b, i], r.in_range[b, i], r.has_neighbour[b, i],
                                             r.psi_minus[b, i], r.psi_plus[b, i], r.in_d0[b, i], r.d[b, i],
                                             x.last_d[b, i], out.applied[b, i, 0], near, r.nearest_dist[b, i]),
-                               float(p.team.n_agents), True, p.reward)
+                               float(p.n_agents), True, reward_p)
             for c in range(len(rw)):
                 out.components[c, b, i] = rw[c]
-            out.reward[b, i] = _total(rw, p.weights)
+            out.reward[b, i] = _total(rw, weights)
             o = out.obs[b, i]
             o[:] = 0.0
-            _robot_obs(o, p.obs_mode, p.sense.R,
+            _robot_obs(o, p.obs_mode, p.R,
                        ObsInputs(r.in_range[b, i], r.target_sensed[b, i], r.d[b, i], r.alpha[b, i],
                                  r.has_neighbour[b, i], r.psi_minus[b, i], r.psi_plus[b, i], r.relay[b, i],
                                  r.relay_dist[b, i], r.relay_bearing[b, i], near, r.nearest_dist[b, i],
@@ -460,8 +475,7 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     if T > 1 and B >= _MIN_SLICE * T:
         out = _fused_sliced(P, x, T)
     else:
-        out = _fused_outputs(P, B, n)
-        _fused_kernel(x, P.params, out)
+        out = run_fused(P, x)
     m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
     everyone, target = _ideal_trace(P, B, n)
     trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
@@ -495,19 +509,24 @@ def _fused_outputs(P: Plan, B: int, n: int) -> FusedOutputs:
                         np.empty((B, n, P.layout.dim), dtype=np.float32))
 
 
+def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
+    """The fused kernel on ``x`` into fresh outputs (``params``: ``P.params`` unless given)."""
+    B, n = x.robots.shape[0], x.robots.shape[1]
+    out = _fused_outputs(P, B, n)
+    _fused_kernel(tuple(x), P.params if params is None else params, P.weights, tuple(out))
+    return out
+
+
 def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
-    B, n = x.robots.shape[0], x.robots.shape[1]
+    B = x.robots.shape[0]
     cuts = [B * t // T for t in range(T + 1)]
     own_bounds = x.bounds.shape[0] == B
 
     def run(lo: int, hi: int) -> FusedOutputs:
-        out = _fused_outputs(P, hi - lo, n)
-        part = FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
-                           x.last_d[lo:hi])
-        _fused_kernel(part, P.params, out)
-        return out
+        return run_fused(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
+                                        x.last_d[lo:hi]))
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
     return FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_BATCH_AXIS))
