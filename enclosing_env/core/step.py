@@ -374,15 +374,15 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
     (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
     n = q0.shape[0]
     md = np.inf
-    for j in range(p.k):
+    for j in range(p["k"]):
         pos = tr.pos[j, b]
         for i in range(n):
-            if j == p.k - 1:
+            if j == p["k"] - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
             else:
-                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p.h)
+                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
                 pos[i, 0], pos[i, 1] = x, y
-            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p.tx, pos[i, 1] - p.ty), p.R, p.r0)
+            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"]), p["R"], p["r0"])
             tr.in_d0[j, b, i] = in_d0
             tr.in_z0[j, b, i] = in_d0 and not in_rng
         mj = _min_distance_row(pos, nobody, False)
@@ -396,12 +396,12 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
 def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> None:
     """The "nearest" (flag, distance, bearing) and "neighbours" (ahead and behind distance and
     bearing) obs_extras groups into o, where the layout has them."""
-    if p.nearest_col >= 0:
+    if p["nearest_col"] >= 0:
         for c in range(3):
-            o[p.nearest_col + c] = np.float32(nearest[c])
-    if p.neighbours_col >= 0:
+            o[p["nearest_col"] + c] = np.float32(nearest[c])
+    if p["neighbours_col"] >= 0:
         for c in range(4):
-            o[p.neighbours_col + c] = np.float32(neighbours[c])
+            o[p["neighbours_col"] + c] = np.float32(neighbours[c])
 
 
 @kernel
@@ -411,9 +411,9 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
     weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
     the row functions whole only once per call (see ``sensing._sense_envs``)."""
     x, out, p = FusedInputs(*inputs), FusedOutputs(*outputs), params[0]
-    sense_p = SenseParams(p.R, p.r0, p.sensing_radius, p.nearest, p.neighbours)
-    team_p = TeamParams(p.n_agents, p.tol, p.tol_fine)
-    reward_p = RewardParams(p.n_agents, p.R, p.r0, p.closing_scale, p.speed_ref)
+    sense_p = SenseParams(p["R"], p["r0"], p["sensing_radius"], p["nearest"], p["neighbours"])
+    team_p = TeamParams(p["n_agents"], p["tol"], p["tol_fine"])
+    reward_p = RewardParams(p["n_agents"], p["R"], p["r0"], p["closing_scale"], p["speed_ref"])
     B, n = x.robots.shape[0], x.robots.shape[1]
     own_bounds = x.bounds.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
@@ -426,13 +426,13 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
             a = x.actions[b, i]
             v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
             applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
-            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p.dt)
+            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p["dt"])
         # 4. the physics trace (its minimum distance is the team's)
         out.team_f[3, b] = _trace_row(q0, q, applied, p, tr, b, nobody[0])
     # 5. truth at the new instant
     r = _sense_rows(out.sense_f, out.sense_b, out.sense_i)
     target = np.empty((1, 2))
-    target[0, 0], target[0, 1] = p.tx, p.ty
+    target[0, 0], target[0, 1] = p["tx"], p["ty"]
     _sense_envs(out.robots, target, sense_p, Roles(nobody, False, nobody, False), r)
     team = TeamInputs(r.psi_minus, r.has_neighbour, r.in_range, r.y_e, r.theta_e)
     for b in prange(B):
@@ -441,17 +441,17 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
         tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(team, b, nobody[0], False, team_p)
         # the reward, 6. the observation
         for i in range(n):
-            near = p.nearest and r.nearest[b, i]
+            near = p["nearest"] and r.nearest[b, i]
             rw = _robot_reward(RewardInputs(r.y_e[b, i], r.theta_e[b, i], r.in_range[b, i], r.has_neighbour[b, i],
                                             r.psi_minus[b, i], r.psi_plus[b, i], r.in_d0[b, i], r.d[b, i],
                                             x.last_d[b, i], out.applied[b, i, 0], near, r.nearest_dist[b, i]),
-                               float(p.n_agents), True, reward_p)
+                               float(p["n_agents"]), True, reward_p)
             for c in range(len(rw)):
                 out.components[c, b, i] = rw[c]
             out.reward[b, i] = _total(rw, weights)
             o = out.obs[b, i]
             o[:] = 0.0
-            _robot_obs(o, p.obs_mode, p.R,
+            _robot_obs(o, p["obs_mode"], p["R"],
                        ObsInputs(r.in_range[b, i], r.target_sensed[b, i], r.d[b, i], r.alpha[b, i],
                                  r.has_neighbour[b, i], r.psi_minus[b, i], r.psi_plus[b, i], r.relay[b, i],
                                  r.relay_dist[b, i], r.relay_bearing[b, i], near, r.nearest_dist[b, i],
