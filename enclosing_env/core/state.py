@@ -3,8 +3,9 @@
 ``SimState`` holds everything the next step depends on, so that ``core.step.step`` is a pure
 function ``(config, state, actions) -> (state, StepResult)``: the robots, the target, who is
 alive, the step counter, the episode keys of the random streams (and the current block of each
-stream's draws), and the buffers of the world models (actuator delay, dropout hold, the last
-readings behind the measured rates). Arrays are never modified in place once in a record.
+stream's draws), the buffers of the world models (actuator delay, dropout hold, the last
+readings behind the measured rates), the saturation counts and the episode counter. Arrays are
+never modified in place once in a record.
 """
 
 from __future__ import annotations
