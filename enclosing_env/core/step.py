@@ -25,16 +25,17 @@ import dataclasses
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
-from .jit import kernel, pick, prange, threads
+from .jit import inline, kernel, pick, prange, threads
 from .metrics import (
+    TeamInputs,
     TeamMetrics,
+    TeamParams,
     _min_distance_row,
     _team_row,
     min_pairwise_distance,
@@ -44,51 +45,69 @@ from .metrics import (
 from .models.actuators import delay_commands, draw_bounds, perturb
 from .models.failures import draw_failure, failure_step
 from .models.sensors import NOISE_COLUMNS, add_noise, hold
-from .models.target import TargetState, advance_target, init_target
+from .models.target import Evaders, TargetState, advance_target, init_target, physics_instants
 from .observation import _MODES as OBS_MODES
-from .observation import EXTRA_FIELDS, ObsLayout, _robot_obs, build_observation, layout_for
-from .reward import REWARD_COMPONENTS, Components, _robot_reward, _total, reward_components, total_reward
+from .observation import EXTRA_FIELDS, ObsInputs, ObsLayout, _robot_obs, build_observation, layout_for
+from .reward import (
+    REWARD_COMPONENTS,
+    Components,
+    RewardInputs,
+    RewardParams,
+    _robot_reward,
+    _total,
+    reward_components,
+    total_reward,
+)
 from .scenarios import initial_states
 from .sensing import (
-    _B_D0,
-    _B_HAS,
-    _B_NEAR,
-    _B_RELAY,
-    _B_RNG,
-    _B_SENSED,
-    _F_AB,
-    _F_AD,
-    _F_ALPHA,
-    _F_BB,
-    _F_BD,
-    _F_D,
-    _F_NB,
-    _F_ND,
-    _F_PSIM,
-    _F_PSIP,
-    _F_RB,
-    _F_RD,
-    _F_THE,
-    _F_YE,
     B_PLANES,
     F_PLANES,
     I_PLANES,
     Measurements,
+    Roles,
+    SenseParams,
     _range_flag,
-    _sense_row,
-    measurements_from_planes,
+    _sense_envs,
+    _sense_rows,
+    measurements_from_rows,
     range_flags,
     sense,
+    sense_rows,
     separation_angles,
 )
 from .state import PhysicsTrace, SimState, StepResult
 from .streams import BLOCK, Root, per_episode, purpose_rng
 
+#: The configuration as the fused ideal-world kernel reads it: one numpy record (named fields;
+#: numba reads a record array as fast as any array, where a tuple of twenty scalars would cost
+#: the B = 1 step a tenth of its time to unbox).
+FUSED_PARAMS = np.dtype([
+    ("k", np.int64),                # physics steps per control period
+    ("h", np.float64),              # the physics step (s)
+    ("dt", np.float64),             # the control period (s)
+    ("tx", np.float64),             # the target, at rest
+    ("ty", np.float64),
+    ("R", np.float64),              # the desired orbit radius
+    ("r0", np.float64),             # Z0's radius
+    ("sensing_radius", np.float64),
+    ("nearest", np.bool_),          # the nearest robot is measured
+    ("neighbours", np.bool_),       # the two angular neighbours are measured
+    ("n_agents", np.int64),
+    ("tol", np.float64),            # the formation-holds tolerances
+    ("tol_fine", np.float64),
+    ("closing_scale", np.float64),  # v̄·dt: the progress reward's scale
+    ("speed_ref", np.float64),      # the speed floor's reference speed
+    ("obs_mode", np.int64),         # observation.OBS_MODES' code
+    ("nearest_col", np.int64),      # the first column of the "nearest" obs_extras group (−1: none)
+    ("neighbours_col", np.int64),   # ... of the "neighbours" group (−1: none)
+])
+
 
 @dataclass(frozen=True)
 class Plan:
-    """Constants derived once per configuration (cached)."""
+    """Constants derived once from a configuration (``make_plan``); ``BatchSim`` holds its own."""
 
+    config: EnclosingConfig
     k: int                      # physics steps per control period
     h: float                    # physics step (s)
     layout: ObsLayout
@@ -99,58 +118,45 @@ class Plan:
     moving: bool
     static_target: tuple[float, float]
     fused: bool                 # the ideal world: one kernel (``_fused_kernel``)
-    params: np.ndarray          # its float parameters (FP_…)
-    options: np.ndarray         # its integer options (FO_…)
+    params: np.ndarray          # (1,) FUSED_PARAMS
     weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
     traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
 
 
-#: id(config) → (config, its plan): the step's lookup. Hashing a frozen config walks all of its
-#: fields (~5 µs); an identity hit does not. The config is held, so its id cannot be reused.
-_PLANS: dict[int, tuple[EnclosingConfig, Plan]] = {}
-
-
-def plan(config: EnclosingConfig) -> Plan:
-    """The configuration's ``Plan``: by identity first, then by value."""
-    hit = _PLANS.get(id(config))
-    if hit is not None and hit[0] is config:
-        return hit[1]
-    P = _plan(config)
-    if len(_PLANS) >= 256:
-        _PLANS.clear()
-    _PLANS[id(config)] = (config, P)
-    return P
-
-
-def _clear_plans() -> None:
-    """Forget every plan (tests that patch a plan use this)."""
-    _PLANS.clear()
-    _plan.cache_clear()
-
-
-plan.cache_clear = _clear_plans  # type: ignore[attr-defined]
-
-
-@lru_cache(maxsize=256)
-def _plan(config: EnclosingConfig) -> Plan:
+def make_plan(config: EnclosingConfig) -> Plan:
+    """The configuration's ``Plan`` (``BatchSim`` makes one per simulator and passes it to
+    ``reset`` and ``step``)."""
     lay = layout_for(config)
     extra = sum(len(EXTRA_FIELDS[g]) for g in config.obs_extras)
     bound = np.array([config.v_max, config.omega_max])
     bound.flags.writeable = False
     nearest = config.obs_mode == "rl_nn" or config.reward_weights.proximity > 0 or "nearest" in config.obs_extras
     neighbours = "neighbours" in config.obs_extras
-    tx, ty = config.target
-    params = np.array([config.dt, config.physics_step, tx, ty, config.R, config.r0, config.sensing_radius,
-                       config.tol, config.tol_fine, config.v_max * config.dt, config.reward_weights.speed_ref])
-    options = np.array([config.substeps, OBS_MODES[config.obs_mode], nearest, neighbours,
-                        lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
-                        lay["ahead_distance"] if neighbours else -1, config.n_agents], dtype=np.int64)
-    weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
+    params = np.zeros(1, dtype=FUSED_PARAMS)
+    fields = dict(k=config.substeps, h=config.physics_step, dt=config.dt, tx=config.target[0], ty=config.target[1],
+                  R=config.R, r0=config.r0, sensing_radius=config.sensing_radius, nearest=nearest,
+                  neighbours=neighbours, n_agents=config.n_agents, tol=config.tol, tol_fine=config.tol_fine,
+                  closing_scale=config.v_max * config.dt, speed_ref=config.reward_weights.speed_ref,
+                  obs_mode=OBS_MODES[config.obs_mode],
+                  nearest_col=lay["nearest_flag"] if "nearest" in config.obs_extras else -1,
+                  neighbours_col=lay["ahead_distance"] if neighbours else -1)
+    for name, value in fields.items():
+        params[0][name] = value
     # (writable, as the arrays a step creates: one compiled specialisation serves both)
-    return Plan(config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
-                config.target_motion.moving, config.target, _fused_eligible(config), params, options, weights,
+    weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
+    return Plan(config, config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
+                config.target_motion.moving, config.target, _fused_eligible(config), params, weights,
                 np.array([[[config.v_max, config.omega_max]]]))
+
+
+def _plan_for(config: EnclosingConfig, plan: Plan | None) -> Plan:
+    """``plan`` if it is the config's, a new one if None."""
+    if plan is None:
+        return make_plan(config)
+    if plan.config is not config and plan.config != config:
+        raise ValueError("plan= was made for another configuration")
+    return plan
 
 
 @dataclass(frozen=True)
@@ -167,10 +173,11 @@ class Instant:
 
 # ---------------------------------------------------------------------- reset
 def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
-          initial_state: np.ndarray | None = None) -> tuple[SimState, Instant]:
+          initial_state: np.ndarray | None = None, plan: Plan | None = None) -> tuple[SimState, Instant]:
     """New episodes ``episodes`` (B,) under ``root`` (``core.streams``). ``initial_state``
-    (B, n, 3) overrides the scenario's starts (validated by the caller)."""
-    P = plan(config)
+    (B, n, 3) overrides the scenario's starts (validated by the caller). ``plan``: the config's
+    ``make_plan`` (made here if None)."""
+    P = _plan_for(config, plan)
     episodes = np.asarray(episodes, dtype=np.int64)
     B, n = len(episodes), config.n_agents
     robots = initial_states(config, root, episodes) if initial_state is None else np.array(initial_state, np.float64)
@@ -197,7 +204,8 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
         bounds = np.stack([draw_bounds(act, config.v_max, config.omega_max, ub) for ub in u])
     queue = np.zeros((B, act.delay, n, 2)) if act.delay else None
     state = SimState(robots, tgt, alive, present, fail_mask, fail_step, 0, root, episodes,
-                     last_d=np.zeros((B, n)), bounds=bounds, queue=queue)
+                     last_d=np.zeros((B, n)), bounds=bounds, queue=queue,
+                     clip_count=np.zeros((B, n), dtype=np.int64), next_episode=int(episodes.max(initial=-1)) + 1)
     m, members = _sense(config, P, robots, tgt, alive, present)
     goal = _goal_view(config, m, members, alive, tgt, robots, np.zeros((B, n)))
     team = _team(config, goal, alive, robots, min_pairwise_distance(robots[..., :2], present))
@@ -206,11 +214,24 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
 
 
 # ---------------------------------------------------------------------- step
-def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple[SimState, StepResult]:
-    """Advance every environment by one control period dt (see the module docstring)."""
-    P = plan(config)
+def step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
+         pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+    """Advance every environment by one control period dt (see the module docstring).
+
+    ``plan``: the config's ``make_plan`` (made here if None). ``pre_clipped`` (B, n): robots
+    whose action the caller clipped before scaling, counted with the saturations.
+    The ideal world runs the fused kernel, every other the staged path (``staged_step``)."""
+    P = _plan_for(config, plan)
     if P.fused:
-        return _step_fused(config, P, state, actions)
+        return _step_fused(config, P, state, actions, pre_clipped)
+    return staged_step(config, state, actions, P, pre_clipped)
+
+
+def staged_step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
+                pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+    """The step, one stage after another: the definition, for every world model (``step``
+    runs the ideal world's fused accelerator instead; tests/test_step.py checks they agree)."""
+    P = _plan_for(config, plan)
     act, fl = config.actuator_noise, config.failures
     B, n = state.alive.shape
     s, k, h, dt = state.steps, P.k, P.h, config.dt
@@ -260,8 +281,8 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
         incr = None
         if config.target_motion.needs_draws:
             incr = _row(blocks, "target", state, s, lambda g: (g.standard_normal((BLOCK, k)),), block_offset=1)[0]
-        traj, tgt = advance_target(config.target_motion, tgt, h, k, dt, incr, starts, starts_present, 2.0 * config.R,
-                                   t_start=s * dt, t_end=(s + 1) * dt)
+        traj, tgt = advance_target(config.target_motion, tgt, physics_instants(h, k, s * dt, (s + 1) * dt), h, incr,
+                                   Evaders(starts, starts_present), 2.0 * config.R)
     else:
         traj = np.broadcast_to(tgt.pos, (k, B, 2))
     diff = pos - traj[:, :, None, :]
@@ -277,8 +298,11 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
     goal = _goal_view(config, m, members, new_alive, tgt, robots, a[..., 0])
     team = _team(config, goal, new_alive, robots, md_tr.min(axis=0) if k > 1 else md_tr[0])
     comps = reward_components(goal, state.last_d, a[..., 0], config, alive=new_alive if fl.active else None)
+    if pre_clipped is not None:
+        clipped = clipped | pre_clipped
     state = dataclasses.replace(state, robots=robots, target=tgt, alive=new_alive, present=new_present,
-                                steps=s + 1, queue=queue, last_d=m.d, blocks=blocks)
+                                steps=s + 1, queue=queue, last_d=m.d, blocks=blocks,
+                                clip_count=state.clip_count + clipped)
     obs, observed, state = _observe(config, P, state, m, new_alive)
     truncated = (np.ones if s + 1 >= config.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
     return state, StepResult(obs, total_reward(comps, config.reward_weights), comps, clipped, truncated, team, m,
@@ -291,85 +315,149 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
 # functions the staged path below calls one by one: saturation, arcs at every physics instant,
 # the physics trace, sensing, the team's metrics, the reward and the observation.
 
-# Float parameters (``_fused_params``) and integer options of the fused kernel.
-(FP_DT, FP_H, FP_TX, FP_TY, FP_R, FP_R0, FP_RS, FP_TOL, FP_TOL_FINE, FP_CLOSE, FP_SPEED_REF) = range(11)
-(FO_K, FO_MODE, FO_NEAREST, FO_NEIGHBOURS, FO_NEAREST_COL, FO_NEIGHBOURS_COL, FO_N) = range(7)
-# Planes of the fused kernel's float output beyond sense's (see ``sensing._F_…``).
-_FF_REWARD = F_PLANES                       # the total reward
-_FF_COMP = F_PLANES + 1                     # 12 reward components
-_FF_PLANES = _FF_COMP + len(REWARD_COMPONENTS)
+class FusedInputs(NamedTuple):
+    """What the fused kernel reads of the state and the actions."""
+
+    robots: np.ndarray          # (B, n, 3) poses at t_k
+    actions: np.ndarray         # (B, n, 2) commanded (v, ω)
+    bounds: np.ndarray          # (1, 1, 2) the config's (v̄, ω̄), or (B, n, 2) each robot's
+    last_d: np.ndarray          # (B, n) d_i0 at t_k (the progress reward)
+
+
+class FusedOutputs(NamedTuple):
+    """What the fused kernel writes (fresh arrays of each step: the caller keeps them)."""
+
+    robots: np.ndarray          # (B, n, 3) poses at t_k + dt
+    applied: np.ndarray         # (B, n, 2) the saturated (v, ω)
+    clipped: np.ndarray         # (B, n) saturation changed the action
+    sense_f: np.ndarray         # (F_PLANES, B, n) sense's float rows (``sensing.SenseRows``), ...
+    sense_b: np.ndarray         # (B_PLANES, B, n) ... its boolean rows ...
+    sense_i: np.ndarray         # (I_PLANES, B, n) ... and its index rows
+    reward: np.ndarray          # (B, n) the weighted total
+    components: np.ndarray      # (12, B, n) the reward components, in REWARD_COMPONENTS order
+    trace_pos: np.ndarray       # (k, B, n, 2) positions at the physics instants
+    trace_in_d0: np.ndarray     # (k, B, n)
+    trace_in_z0: np.ndarray     # (k, B, n)
+    trace_md: np.ndarray        # (k, B) the minimum pairwise distance at each physics instant
+    team_f: np.ndarray          # (4, B): e_ψ, e_y, e_θ and the step's minimum distance
+    team_b: np.ndarray          # (3, B): all in range, holds, holds_fine
+    obs: np.ndarray             # (B, n, obs_dim) float32
+
+
+#: The batch axis of each of the fused kernel's outputs (the threads' slices are joined along it).
+_BATCH_AXIS = FusedOutputs(0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 0)
+
+
+@inline
+def _saturated(v: float, w: float, v_max: float, w_max: float) -> tuple[float, float, bool]:
+    """(v, ω) clipped to [−v̄, v̄] × [−ω̄, ω̄] and whether that changed them (eq. (1)'s bounds)."""
+    vc = _clip(v, -v_max, v_max)
+    wc = _clip(w, -w_max, w_max)
+    return vc, wc, vc != v or wc != w
+
+
+class TraceRows(NamedTuple):
+    """Where ``_trace_row`` writes: positions (k, B, n, 2), D0 and Z0 flags (k, B, n), the
+    minimum pairwise distance (k, B)."""
+
+    pos: np.ndarray
+    in_d0: np.ndarray
+    in_z0: np.ndarray
+    md: np.ndarray
+
+
+@inline
+def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: TraceRows, b: int,
+               nobody: np.ndarray) -> float:
+    """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
+    then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
+    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
+    n = q0.shape[0]
+    md = np.inf
+    for j in range(p["k"]):
+        pos = tr.pos[j, b]
+        for i in range(n):
+            if j == p["k"] - 1:
+                pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
+            else:
+                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
+                pos[i, 0], pos[i, 1] = x, y
+            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"]), p["R"], p["r0"])
+            tr.in_d0[j, b, i] = in_d0
+            tr.in_z0[j, b, i] = in_d0 and not in_rng
+        mj = _min_distance_row(pos, nobody, False)
+        tr.md[j, b] = mj
+        if mj < md or mj != mj:
+            md = mj
+    return md
+
+
+@inline
+def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> None:
+    """The "nearest" (flag, distance, bearing) and "neighbours" (ahead and behind distance and
+    bearing) obs_extras groups into o, where the layout has them."""
+    if p["nearest_col"] >= 0:
+        for c in range(3):
+            o[p["nearest_col"] + c] = np.float32(nearest[c])
+    if p["neighbours_col"] >= 0:
+        for c in range(4):
+            o[p["neighbours_col"] + c] = np.float32(neighbours[c])
 
 
 @kernel
-def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
-                  new_robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b,
-                  obs):  # pragma: no cover - compiled
-    B, n = robots.shape[0], robots.shape[1]
-    k, mode = opt[FO_K], opt[FO_MODE]
-    dt, h, tx, ty, R, r0 = prm[FP_DT], prm[FP_H], prm[FP_TX], prm[FP_TY], prm[FP_R], prm[FP_R0]
-    nearest, neighbours = opt[FO_NEAREST] != 0, opt[FO_NEIGHBOURS] != 0
-    nearest_col, neighbours_col = opt[FO_NEAREST_COL], opt[FO_NEIGHBOURS_COL]
-    heterogeneous = bound.shape[0] > 1
+def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compiled
+    """The ideal world's step for every environment: ``FusedInputs`` and ``FusedOutputs`` (as
+    plain tuples: numba unboxes those faster than named ones), ``FUSED_PARAMS`` and the reward
+    weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
+    the row functions whole only once per call (see ``sensing._sense_envs``)."""
+    x, out, p = FusedInputs(*inputs), FusedOutputs(*outputs), params[0]
+    sense_p = SenseParams(p["R"], p["r0"], p["sensing_radius"], p["nearest"], p["neighbours"])
+    team_p = TeamParams(p["n_agents"], p["tol"], p["tol_fine"])
+    reward_p = RewardParams(p["n_agents"], p["R"], p["r0"], p["closing_scale"], p["speed_ref"])
+    B, n = x.robots.shape[0], x.robots.shape[1]
+    own_bounds = x.bounds.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
+    tr = TraceRows(out.trace_pos, out.trace_in_d0, out.trace_in_z0, out.trace_md)
     for b in prange(B):
-        q0, q = robots[b], new_robots[b]
+        q0, q, applied = x.robots[b], out.robots[b], out.applied[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
-            bv = bound[pick(b, heterogeneous), pick(i, heterogeneous)]
-            v = _clip(actions[b, i, 0], -bv[0], bv[0])
-            w = _clip(actions[b, i, 1], -bv[1], bv[1])
-            applied[b, i, 0], applied[b, i, 1] = v, w
-            clipped[b, i] = v != actions[b, i, 0] or w != actions[b, i, 1]
-            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, dt)
-        # 4. the physics trace: the same arcs at j·h, j = 1 … k − 1, then the end state
-        md = np.inf
-        for j in range(k):
-            p = trace_pos[j, b]
-            for i in range(n):
-                if j == k - 1:
-                    p[i, 0], p[i, 1] = q[i, 0], q[i, 1]
-                else:
-                    x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[b, i, 0], applied[b, i, 1],
-                                   float(j + 1) * h)
-                    p[i, 0], p[i, 1] = x, y
-                in_d0, in_rng = _range_flag(math.hypot(p[i, 0] - tx, p[i, 1] - ty), R, r0)
-                trace_flags[0, j, b, i] = in_d0
-                trace_flags[1, j, b, i] = in_d0 and not in_rng
-            mj = _min_distance_row(p, nobody[0], False)
-            trace_md[j, b] = mj
-            if mj < md or mj != mj:
-                md = mj
-        # 5. truth at the new instant, the team's metrics
-        F, Bb, Ib = FF[:, b], Bo[:, b], I[:, b]
-        _sense_row(q, tx, ty, R, r0, prm[FP_RS], nobody[0], False, nobody[0], False, nearest, neighbours,
-                   F, Bb, Ib)
-        (team[0, b], team[1, b], team[2, b], team_b[0, b], team_b[1, b], team_b[2, b]) = _team_row(
-            F[_F_PSIM], Bb[_B_HAS], Bb[_B_RNG], F[_F_YE], F[_F_THE], nobody[0], False, opt[FO_N],
-            prm[FP_TOL], prm[FP_TOL_FINE])
-        team[3, b] = md
+            bound = x.bounds[pick(b, own_bounds), pick(i, own_bounds)]
+            a = x.actions[b, i]
+            v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
+            applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
+            q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p["dt"])
+        # 4. the physics trace (its minimum distance is the team's)
+        out.team_f[3, b] = _trace_row(q0, q, applied, p, tr, b, nobody[0])
+    # 5. truth at the new instant
+    r = _sense_rows(out.sense_f, out.sense_b, out.sense_i)
+    target = np.empty((1, 2))
+    target[0, 0], target[0, 1] = p["tx"], p["ty"]
+    _sense_envs(out.robots, target, sense_p, Roles(nobody, False, nobody, False), r)
+    team = TeamInputs(r.psi_minus, r.has_neighbour, r.in_range, r.y_e, r.theta_e)
+    for b in prange(B):
+        # the team's metrics
+        tf, tb = out.team_f, out.team_b
+        tf[0, b], tf[1, b], tf[2, b], tb[0, b], tb[1, b], tb[2, b] = _team_row(team, b, nobody[0], False, team_p)
         # the reward, 6. the observation
         for i in range(n):
-            r = _robot_reward(F[_F_YE, i], F[_F_THE, i], Bb[_B_RNG, i], Bb[_B_HAS, i], F[_F_PSIM, i],
-                              F[_F_PSIP, i], Bb[_B_D0, i], F[_F_D, i], last_d[b, i], applied[b, i, 0],
-                              nearest and Bb[_B_NEAR, i], F[_F_ND, i], float(opt[FO_N]), True, R, r0,
-                              prm[FP_CLOSE], prm[FP_SPEED_REF])
-            for c in range(len(r)):
-                F[_FF_COMP + c, i] = r[c]
-            F[_FF_REWARD, i] = _total(r, weights)
-            o = obs[b, i]
+            near = p["nearest"] and r.nearest[b, i]
+            rw = _robot_reward(RewardInputs(r.y_e[b, i], r.theta_e[b, i], r.in_range[b, i], r.has_neighbour[b, i],
+                                            r.psi_minus[b, i], r.psi_plus[b, i], r.in_d0[b, i], r.d[b, i],
+                                            x.last_d[b, i], out.applied[b, i, 0], near, r.nearest_dist[b, i]),
+                               float(p["n_agents"]), True, reward_p)
+            for c in range(len(rw)):
+                out.components[c, b, i] = rw[c]
+            out.reward[b, i] = _total(rw, weights)
+            o = out.obs[b, i]
             o[:] = 0.0
-            _robot_obs(o, mode, R, Bb[_B_RNG, i], Bb[_B_SENSED, i], F[_F_D, i], F[_F_ALPHA, i], Bb[_B_HAS, i],
-                       F[_F_PSIM, i], F[_F_PSIP, i], Bb[_B_RELAY, i], F[_F_RD, i], F[_F_RB, i],
-                       nearest and Bb[_B_NEAR, i], F[_F_ND, i], F[_F_NB, i])
-            if nearest_col >= 0:
-                o[nearest_col] = np.float32(1.0 if Bb[_B_NEAR, i] else 0.0)
-                o[nearest_col + 1] = np.float32(F[_F_ND, i])
-                o[nearest_col + 2] = np.float32(F[_F_NB, i])
-            if neighbours_col >= 0:
-                o[neighbours_col] = np.float32(F[_F_AD, i])
-                o[neighbours_col + 1] = np.float32(F[_F_AB, i])
-                o[neighbours_col + 2] = np.float32(F[_F_BD, i])
-                o[neighbours_col + 3] = np.float32(F[_F_BB, i])
+            _robot_obs(o, p["obs_mode"], p["R"],
+                       ObsInputs(r.in_range[b, i], r.target_sensed[b, i], r.d[b, i], r.alpha[b, i],
+                                 r.has_neighbour[b, i], r.psi_minus[b, i], r.psi_plus[b, i], r.relay[b, i],
+                                 r.relay_dist[b, i], r.relay_bearing[b, i], near, r.nearest_dist[b, i],
+                                 r.nearest_bearing[b, i]))
+            _extra_columns(o, p, (1.0 if r.nearest[b, i] else 0.0, r.nearest_dist[b, i], r.nearest_bearing[b, i]),
+                           (r.ahead_dist[b, i], r.ahead_bearing[b, i], r.behind_dist[b, i], r.behind_bearing[b, i]))
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
@@ -379,59 +467,69 @@ def _fused_eligible(config: EnclosingConfig) -> bool:
             and not set(config.obs_extras) & {"rates", "age"})
 
 
-def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray) -> tuple[SimState, StepResult]:
+def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray,
+                pre_clipped: np.ndarray | None) -> tuple[SimState, StepResult]:
     B, n = state.alive.shape
-    bound = P.bound3 if state.bounds is None else state.bounds
+    x = FusedInputs(state.robots, a, P.bound3 if state.bounds is None else state.bounds, state.last_d)
     T = threads()
     if T > 1 and B >= _MIN_SLICE * T:
-        out = _fused_sliced(P, state, a, bound, B, n, T)
+        out = _fused_sliced(P, x, T)
     else:
-        out = _fused_outputs(P, B, n)
-        _fused_kernel(state.robots, a, bound, state.last_d, P.params, P.options, P.weights, *out)
-    robots, applied, FF, Bo, I, clipped, trace_pos, trace_flags, trace_md, team, team_b, obs = out
-    m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
+        out = run_fused(P, x)
+    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
     everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace.of(trace_pos, target, everyone, everyone, trace_flags[0], trace_flags[1], trace_md)
-    tm = TeamMetrics.of(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
+    trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
+    spacing, e_y, e_theta, md = out.team_f
+    all_in, holds, holds_fine = out.team_b
+    tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
+    clipped = out.clipped
+    if pre_clipped is not None:  # the step's own fresh mask: merged in place
+        np.logical_or(clipped, pre_clipped, out=clipped)
     s = state.steps + 1
-    state = state.evolve(robots=robots, steps=s, last_d=m.d)
+    state = state.evolve(robots=out.robots, steps=s, last_d=m.d, clip_count=state.clip_count + clipped)
     truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
-    return state, StepResult.of(obs, FF[_FF_REWARD], Components(FF[_FF_COMP:]), clipped, truncated, tm, m, applied,
-                                np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+    return state, StepResult.of(out.obs, out.reward, Components(out.components), clipped, truncated, tm, m,
+                                out.applied, np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
 
 
-#: The batch axis of each of ``_fused_kernel``'s outputs (in ``_fused_outputs`` order).
-_OUT_AXES = (0, 0, 1, 1, 1, 0, 1, 2, 1, 1, 1, 0)
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
 _MIN_SLICE = 64
 
 
-def _fused_outputs(P: Plan, B: int, n: int) -> tuple[np.ndarray, ...]:
+def _fused_outputs(P: Plan, B: int, n: int) -> FusedOutputs:
     """Fresh output arrays of the fused kernel for B environments (a step never reuses them:
     what it returns is the caller's to keep)."""
     k = P.k
-    return (np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((_FF_PLANES, B, n)),
-            np.empty((B_PLANES, B, n), dtype=np.bool_), np.empty((I_PLANES, B, n), dtype=np.int64),
-            np.empty((B, n), dtype=np.bool_), np.empty((k, B, n, 2)), np.empty((2, k, B, n), dtype=np.bool_),
-            np.empty((k, B)), np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
-            np.empty((B, n, P.layout.dim), dtype=np.float32))
+    return FusedOutputs(np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((B, n), dtype=np.bool_),
+                        np.empty((F_PLANES, B, n)), np.empty((B_PLANES, B, n), dtype=np.bool_),
+                        np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n)),
+                        np.empty((len(REWARD_COMPONENTS), B, n)), np.empty((k, B, n, 2)),
+                        np.empty((k, B, n), dtype=np.bool_), np.empty((k, B, n), dtype=np.bool_), np.empty((k, B)),
+                        np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
+                        np.empty((B, n, P.layout.dim), dtype=np.float32))
 
 
-def _fused_sliced(P: Plan, state: SimState, a: np.ndarray, bound: np.ndarray, B: int, n: int,
-                  T: int) -> tuple[np.ndarray, ...]:
+def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
+    """The fused kernel on ``x`` into fresh outputs (``params``: ``P.params`` unless given)."""
+    B, n = x.robots.shape[0], x.robots.shape[1]
+    out = _fused_outputs(P, B, n)
+    _fused_kernel(tuple(x), P.params if params is None else params, P.weights, tuple(out))
+    return out
+
+
+def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
+    B = x.robots.shape[0]
     cuts = [B * t // T for t in range(T + 1)]
-    own_bounds = bound.shape[0] == B
+    own_bounds = x.bounds.shape[0] == B
 
-    def run(lo: int, hi: int) -> tuple[np.ndarray, ...]:
-        out = _fused_outputs(P, hi - lo, n)
-        _fused_kernel(state.robots[lo:hi], a[lo:hi], bound[lo:hi] if own_bounds else bound, state.last_d[lo:hi],
-                      P.params, P.options, P.weights, *out)
-        return out
+    def run(lo: int, hi: int) -> FusedOutputs:
+        return run_fused(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
+                                        x.last_d[lo:hi]))
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
-    return tuple(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_OUT_AXES))
+    return FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_BATCH_AXIS))
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
