@@ -4,19 +4,28 @@ lazy imports inside functions included."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "enclosing_env"
 
+DOC = PKG.parent / "docs" / "architecture.md"
+
+
+def _layers() -> dict[str, int]:
+    """The layer of each top-level part of the package, from docs/architecture.md's table (the
+    one place the order is written)."""
+    table = DOC.read_text().split("<!-- layers -->")[1].split("<!-- /layers -->")[0]
+    out: dict[str, int] = {}
+    for line in table.strip().splitlines()[2:]:
+        layer, parts = (c.strip() for c in line.strip("|").split("|"))
+        for part in re.findall(r"`([^`]+)`", parts):
+            out[part] = int(layer)
+    return out
+
+
 #: Layer of each top-level part of the package; a module may import its own layer and below.
-LAYERS: dict[str, int] = {
-    "core": 0,
-    "stats": 1, "policies": 1, "evaluation": 1, "render": 1, "reference": 1,
-    "reporting": 2, "robustness": 2, "leaderboard": 2, "experiments": 2,
-    "env": 3, "vector": 3, "rllib": 3, "actions": 3, "torchrl": 3, "gym_vector": 3, "benchmarl": 3,
-    "training": 4,
-    "commands": 5, "cli": 5, "__main__": 5,
-}
+LAYERS: dict[str, int] = _layers()
 
 
 def _part(module: str) -> str | None:
