@@ -3,8 +3,9 @@
 ``SimState`` holds everything the next step depends on, so that ``core.step.step`` is a pure
 function ``(config, state, actions) -> (state, StepResult)``: the robots, the target, who is
 alive, the step counter, the episode keys of the random streams (and the current block of each
-stream's draws), and the buffers of the world models (actuator delay, dropout hold, the last
-readings behind the measured rates). Arrays are never modified in place once in a record.
+stream's draws), the buffers of the world models (actuator delay, dropout hold, the last
+readings behind the measured rates), the saturation counts and the episode counter. Arrays are
+never modified in place once in a record.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ class SimState:
         last_reading: (B, n, 3) the last fresh (d̃_i0, α̃_i0, target sensed) (rates), or None.
         last_d: (B, n) true distances to the target at the last instant (the progress reward).
         blocks: purpose → (block index, draws) of the current block of per-step random draws.
+        clip_count: (B, n) actions saturated since the reset (``StepResult.clipped`` summed).
+        next_episode: the episode index after the last of ``episodes``: where a reset without
+            explicit episodes continues the sequence.
     """
 
     robots: np.ndarray
@@ -59,6 +63,8 @@ class SimState:
     age: np.ndarray | None = None
     last_reading: np.ndarray | None = None
     blocks: dict[str, tuple[int, tuple[np.ndarray, ...]]] = field(default_factory=dict)
+    clip_count: np.ndarray | None = None
+    next_episode: int = 0
 
     @property
     def batch_size(self) -> int:
