@@ -16,6 +16,7 @@ import warnings
 from collections.abc import Sequence
 
 from . import commands
+from .commands._budget import apply_budget
 
 PROG = "enclosing-env"
 
@@ -72,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if extra:  # named after the subcommand, like its other usage errors
         return error(args.command, f"unrecognized arguments: {' '.join(extra)} (see {PROG} {args.command} --help)")
     try:
+        apply_budget(args)  # ENCLOSING_ENV_BUDGET=tiny (the docs' tests): a token amount of work
         with warnings.catch_warnings():  # restores the caller's warning display afterwards
             warnings.showwarning = _one_line_warning(args.command)
             return int(mods[args.command].run(args) or 0)
