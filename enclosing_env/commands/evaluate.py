@@ -23,7 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="root seed of the starts")
     parser.add_argument("--batch-size", type=positive_int, default=1000, help="episodes simulated at once")
     add_near_distance(parser)
-    add_out(parser, "evaluation")
+    add_out(parser, "runs/evaluate")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_quiet(parser)
     add_config_options(parser)

@@ -1,6 +1,6 @@
 """``enclosing-env render``: simulate one episode with a policy and write it as a GIF or MP4.
 
-    enclosing-env render --policy hybrid --preset paper --out paper.gif --every 20
+    enclosing-env render --policy hybrid --preset paper --out runs/render/paper.gif --every 20
 
 Frames are taken at steps 0, k, 2k, … (k = ``--every``) and at the last step; by default k makes
 the playback real time at ``--fps``.
@@ -21,7 +21,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="hybrid | random | zero | module:callable (called with the config, must "
                              "return an object with act(obs))")
     parser.add_argument("--seed", type=int, default=0, help="seed of the start state and of 'random'")
-    parser.add_argument("--out", required=True, help="output file, .gif or .mp4 (MP4 needs ffmpeg on PATH)")
+    parser.add_argument("--out", default="runs/render/episode.gif",
+                        help="output file, .gif or .mp4 (MP4 needs ffmpeg on PATH)")
     parser.add_argument("--fps", type=float, default=20.0, help="playback frames per second")
     parser.add_argument("--every", type=int, default=None,
                         help="simulation steps per frame (default: real-time playback, 1/(fps·dt))")

@@ -40,7 +40,7 @@ STUDY_FILES: tuple[str, ...] = ("study.csv", "study.md", "study.png")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    opt.add_out(parser, "study")
+    opt.add_out(parser, "runs/study")
     parser.add_argument("--episodes", type=opt.positive_int, default=200, help="episodes per cell")
     parser.add_argument("--seed", type=int, default=0, help="root seed of the starts")
     parser.add_argument("--sweep-n-agents", type=opt.positive_int, nargs="+", default=[3, 5, 8, 12],
