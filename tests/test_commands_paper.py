@@ -13,7 +13,9 @@ def test_paper_command_writes_figures_and_metrics(tmp_path, capsys):
     assert m["saturation_events"] == 0 and m["robots_that_left_D0_after_entering"] == 0
     assert [seq[0][0] for seq in m["region_sequence"]].count("OUT") == 2
     assert m["gain_warnings"] and "k1" in m["gain_warnings"][0]
-    assert "time_all_in_S" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "time_all_in_S" in out
+    assert out.count("note: the paper's gains break an admissibility bound, 0 < k1 <= delta*v_max/R") == 1
 
 
 def test_paper_command_simulates_its_scenario_once(tmp_path, monkeypatch):

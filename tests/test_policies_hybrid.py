@@ -31,7 +31,7 @@ from enclosing_env.core.sensing import sense
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.policies import HybridGains, HybridPolicy, Policy, Region, check_gains, classify
 from enclosing_env.policies import hybrid as hybrid_module
-from enclosing_env.policies.hybrid import GainBoundWarning, sat_delta
+from enclosing_env.policies.hybrid import GainBoundWarning, documented_violation, sat_delta
 
 PAPER = EnclosingConfig.preset("paper")
 R, R0, VMAX, WMAX, DT = 3.0, 0.25, 12.0, 50.0, 0.01
@@ -167,35 +167,48 @@ def test_b_nonpositive_also_flags_k() -> None:
 
 
 def test_policy_warns_about_violations_but_accepts_them() -> None:
-    with pytest.warns(UserWarning, match=r"k1 <= delta\*v_max/R: 0.4 > 0.39933"):
-        pol = HybridPolicy(PAPER)
-    assert pol.violations == check_gains(HybridGains.paper(), PAPER)
+    gains = HybridGains(k1=0.5)  # not the paper's: a violation worth saying
+    with pytest.warns(UserWarning, match=r"k1 <= delta\*v_max/R: 0.5 > 0.39933"):
+        pol = HybridPolicy(PAPER, gains)
+    assert pol.violations == check_gains(gains, PAPER)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert HybridPolicy(PAPER, ADMISSIBLE).violations == []
 
 
 def test_gain_warning_is_once_per_gain_set_and_can_be_silenced_alone() -> None:
+    over = HybridGains(k1=0.5)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         for _ in range(3):
-            HybridPolicy(PAPER)
-        HybridPolicy(EnclosingConfig(n_agents=3, dt=0.01))  # same gains, same bounds: already said
-        HybridPolicy(PAPER.replace(v_max=20.0))  # other bounds: other violations, said once more
-        HybridPolicy(PAPER.replace(v_max=20.0))
+            HybridPolicy(PAPER, over)
+        HybridPolicy(EnclosingConfig(n_agents=3, dt=0.01), over)  # same gains, same bounds: already said
+        HybridPolicy(PAPER.replace(v_max=20.0), over)  # other bounds: other violations, said once more
+        HybridPolicy(PAPER.replace(v_max=20.0), over)
     assert [w.category for w in caught] == [GainBoundWarning, GainBoundWarning]
     assert issubclass(GainBoundWarning, UserWarning)
     hybrid_module._WARNED_GAINS.clear()
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         warnings.simplefilter("ignore", GainBoundWarning)  # silences this one, not other UserWarnings
-        assert HybridPolicy(PAPER).violations
+        assert HybridPolicy(PAPER, over).violations
         with pytest.raises(UserWarning, match="other"):
             warnings.warn("other", UserWarning, stacklevel=1)
     hybrid_module._WARNED_GAINS.clear()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert HybridPolicy(PAPER, warn=False).violations  # a caller that reports them itself
+        assert HybridPolicy(PAPER, over, warn=False).violations  # a caller that reports them itself
+
+
+def test_the_papers_own_gains_do_not_warn_their_documented_violation() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the default evaluate's policy: the paper's law, no warning
+        for config in (PAPER, EnclosingConfig(), EnclosingConfig(n_agents=8, dt=0.05)):
+            pol = HybridPolicy(config)
+            assert pol.violations == check_gains(HybridGains.paper(), PAPER)  # still listed
+            assert documented_violation(pol.gains, config)
+    with pytest.warns(GainBoundWarning, match="v_max"):  # the paper's gains under other bounds break more
+        HybridPolicy(PAPER.replace(v_max=20.0))
 
 
 # ====================================================================== partition (docs/model.md §3)

@@ -129,5 +129,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {key:<36s} {metrics[key]}")
     for i, seq in enumerate(metrics["region_sequence"]):
         print(f"  robot_{i}: " + " → ".join(f"{name}@{t:g}s" for name, t in seq))
+    for violation in metrics["gain_warnings"]:  # said here once, not warned on every run of the law
+        print(f"note: the paper's gains break an admissibility bound, {violation} (docs/model.md §5)")
     print(f"wrote {len(paths)} figures and metrics.json to {out}/")
     return 0

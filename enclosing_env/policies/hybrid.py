@@ -351,8 +351,18 @@ class GainBoundWarning(UserWarning):
     ``warnings.simplefilter("ignore", GainBoundWarning)``."""
 
 
+#: The bounds of the paper's Section 5 (its gains' one violation there is documented).
+_PAPER_BOUNDS = EnclosingConfig.preset("paper")
+
 #: (gains, R, v̄, ω̄, r0) already warned about in this process.
 _WARNED_GAINS: set[tuple[object, ...]] = set()
+
+
+def documented_violation(gains: HybridGains, config: EnclosingConfig) -> bool:
+    """Whether ``gains`` are the paper's own and break, under ``config``'s bounds, exactly what they
+    break under the paper's (k1 = 0.4 against δ v̄/R = 0.39933): a documented fact (docs/model.md §5,
+    stated by ``enclosing-env paper``), not news to warn about on every run of the paper's law."""
+    return gains == HybridGains.paper() and check_gains(gains, config) == check_gains(gains, _PAPER_BOUNDS)
 
 
 class HybridPolicy:
@@ -365,7 +375,8 @@ class HybridPolicy:
 
     Constructing it with gains that violate the admissibility constraints warns once per gain
     set (``GainBoundWarning``, listing them; ``warn=False``: not at all, for callers that report
-    ``violations`` themselves); the paper's own gains do (k1), by 0.17 %.
+    ``violations`` themselves). The paper's own gains break one bound (k1, by 0.17 %): that
+    documented fact (``documented_violation``) is not warned about; ``violations`` still lists it.
     """
 
     def __init__(self, config: EnclosingConfig, gains: HybridGains | None = None, *, warn: bool = True) -> None:
@@ -375,7 +386,7 @@ class HybridPolicy:
         self.gains = HybridGains.paper() if gains is None else gains
         self.violations = check_gains(self.gains, config)
         key = (self.gains, config.R, config.v_max, config.omega_max, config.r0)
-        if warn and self.violations and key not in _WARNED_GAINS:
+        if warn and self.violations and key not in _WARNED_GAINS and not documented_violation(self.gains, config):
             _WARNED_GAINS.add(key)  # once per gain set: every hybrid run would repeat the same fact
             warnings.warn(
                 "HybridPolicy gains violate the paper's admissibility constraints (docs/model.md; "
