@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if r is not ours and ours is not None:
             print(f"{paths[0][0]} / {name}: {ours['timesteps_per_s'] / r['timesteps_per_s']:.2f}× timesteps/s")
     if ours is not None:
-        print(f"environment share through our adapter: {100 * ours['env_share']:.1f} % (goal ≤ 5 %, issue 15)")
+        print(f"environment share through our adapter: {100 * ours['env_share']:.1f} % (goal ≤ 5 %)")
     for note in notes:
         print(f"note: {note}")
     out["notes"] = notes

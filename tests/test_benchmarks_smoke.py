@@ -56,5 +56,6 @@ def test_bench_ppo_quick(tmp_path: Path):
     pytest.importorskip("stable_baselines3")
     text, data = _run("bench_ppo", tmp_path)
     assert "EnclosingVecEnv" in text and "env share" in text
+    assert "issue" not in text  # the output stands alone (no stale tracker numbers)
     ours = data["paths"]["EnclosingVecEnv (this package)"]
     assert ours["timesteps"] > 0 and 0 < ours["env_share"] < 1

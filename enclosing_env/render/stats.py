@@ -7,6 +7,7 @@ no window, no global state), so these work on a server and in parallel processes
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -35,6 +36,15 @@ def _save(fig: Figure, path: str | Path, dpi: int) -> Path:
     return path
 
 
+def no_data(ax: Any, why: str = "") -> None:
+    """Mark an axis that has nothing to show with "no data" (and why), so that an empty run's figure
+    reads as empty rather than as a broken plot."""
+    ax.text(0.5, 0.5, "no data" + (f"\n({why})" if why else ""), transform=ax.transAxes, ha="center",
+            va="center", fontsize="large", color="#7f7f7f")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
 def plot_convergence_histogram(columns: Mapping[str, Any], path: str | Path, *, tol: float = 0.05,
                                tol_fine: float = 0.01, max_time: float | None = None,
                                title: str | None = None, dpi: int = 120) -> Path:
@@ -55,6 +65,8 @@ def plot_convergence_histogram(columns: Mapping[str, Any], path: str | Path, *, 
     ax.set_ylabel("episodes")
     ax.set_xlim(0.0, bins[-1])
     outside_legend(ax)
+    if not finite.size:
+        no_data(ax, "no episode converged")
     ax.set_title(title or f"convergence time over {times[''].size} episodes")
     return _save(fig, path, dpi)
 
@@ -70,6 +82,10 @@ def plot_spacing_band(times: np.ndarray, quantiles: np.ndarray, path: str | Path
     q = np.asarray(quantiles, dtype=np.float64)
     fig = _figure(6.4, 3.8)
     ax = fig.add_subplot()
+    ax.set_title(title or ("spacing error" + (f", n = {n_agents}" if n_agents else "")))
+    if not np.isfinite(q).any():
+        no_data(ax, "no spacing error recorded")
+        return _save(fig, path, dpi)
     floor = 1e-6  # log scale: e_ψ can be exactly 0 for an instant
     ax.fill_between(times, np.maximum(q[0], floor), np.maximum(q[2], floor), color="#1f77b4", alpha=0.25,
                     linewidth=0, label=f"{labels[0]}–{labels[2]} of episodes")
@@ -81,7 +97,6 @@ def plot_spacing_band(times: np.ndarray, quantiles: np.ndarray, path: str | Path
     ax.set_ylabel(r"$e_\psi = \max_i |\psi^-_i - 2\pi/n|$ (rad)")
     ax.set_xlim(float(times[0]), float(times[-1]))
     outside_legend(ax)
-    ax.set_title(title or ("spacing error" + (f", n = {n_agents}" if n_agents else "")))
     return _save(fig, path, dpi)
 
 
@@ -93,6 +108,10 @@ def plot_study(table: Sequence[Mapping[str, Any]], path: str | Path, *, tol: flo
     with a near collision."""
     fig = _figure(11.0, 7.5)
     (ax_s, ax_t), (ax_e, ax_c) = fig.subplots(2, 2)
+    if not table:
+        for ax in (ax_s, ax_t, ax_e, ax_c):
+            no_data(ax, "no cell")
+        return _save(fig, path, dpi)
     keys = sorted({(r["init"], float(r["dt"])) for r in table})
     colors = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
     for c, (init, dt) in enumerate(keys):
@@ -141,14 +160,18 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path, *, 
 
     fig = _figure(9.0, 3.2)
     ax_s, ax_t = fig.subplots(1, 2)
+    evaluations, converged = 0, 0
     for j, (label, csv_path) in enumerate(curves.items()):
         with open(csv_path, newline="") as fh:
             rows = list(csv.DictReader(fh))
         steps = np.array([float(r["timesteps"]) for r in rows]) / 1e6
+        times = np.array([_float(r["median_convergence_time_fine"]) for r in rows])
+        evaluations += len(rows)
+        converged += int(np.isfinite(times).sum())
         col = f"C{j}"
         ax_s.plot(steps, [float(r["success"]) for r in rows], color=col, label=f"{label} (tol 0.05)")
         ax_s.plot(steps, [float(r["success_fine"]) for r in rows], color=col, ls="--", label=f"{label} (tol 0.01)")
-        ax_t.plot(steps, [float(r["median_convergence_time_fine"]) for r in rows], color=col, label=label)
+        ax_t.plot(steps, times, color=col, label=label)
     ax_s.set(xlabel="agent-steps (millions)", ylabel="success rate", ylim=(-0.02, 1.02),
              title="evaluation during training")
     ax_t.set(xlabel="agent-steps (millions)", ylabel="median convergence time, tol 0.01 (s)",
@@ -156,8 +179,18 @@ def plot_learning_curves(curves: Mapping[str, str | Path], path: str | Path, *, 
     for ax in (ax_s, ax_t):
         ax.grid(alpha=0.3)
     handles, labels = ax_s.get_legend_handles_labels()  # line styles tell the tolerances apart
-    outside_legend(ax_t, handles=handles, labels=labels, fontsize=7)
+    if not evaluations:  # a run shorter than one evaluation period
+        no_data(ax_s, "no evaluation during training yet")
+    else:
+        outside_legend(ax_t, handles=handles, labels=labels, fontsize=7)
+    if not converged:
+        no_data(ax_t, "no episode converged" if evaluations else "no evaluation during training yet")
     return _save(fig, path, dpi)
+
+
+def _float(text: str) -> float:
+    """A CSV cell as a float; an empty cell (NaN written as nothing) is NaN."""
+    return float(text) if text.strip() else math.nan
 
 
 def plot_spacing_bands(bands: Mapping[str, tuple[np.ndarray, np.ndarray]], path: str | Path, *,
@@ -166,6 +199,10 @@ def plot_spacing_bands(bands: Mapping[str, tuple[np.ndarray, np.ndarray]], path:
     with q = (5 %, median, 95 %) over episodes (``Evaluation.spacing_quantiles()``)."""
     fig = _figure(6.8, 3.8)
     ax = fig.add_subplot()
+    if not bands:
+        no_data(ax, "no policy")
+        ax.set_title(title or "spacing error over episodes (same starts)")
+        return _save(fig, path, dpi)
     floor = 1e-6  # log scale: e_ψ can be exactly 0 for an instant
     for j, (label, (times, q)) in enumerate(bands.items()):
         q = np.asarray(q, dtype=np.float64)
