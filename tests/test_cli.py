@@ -154,13 +154,20 @@ def test_rerun_into_the_same_out_leaves_no_stale_files(tmp_path, capsys) -> None
     assert sorted(p.name for p in out.iterdir()) == ["episodes.csv", "spacing_quantiles.csv", "summary.json"]
 
 
-def test_warnings_are_one_line_and_the_gain_warning_comes_once(tmp_path, capsys) -> None:
+def test_warnings_are_one_line_and_the_gain_warning_comes_once(tmp_path, capsys, monkeypatch) -> None:
     from enclosing_env.policies import hybrid
 
     hybrid._WARNED_GAINS.clear()
+    monkeypatch.chdir(tmp_path)
+    Path("over_gains.py").write_text(
+        "from enclosing_env.policies import HybridGains, HybridPolicy\n"
+        "def make(config):\n    return HybridPolicy(config, HybridGains(k1=0.5))\n")
+    assert main(["evaluate", "--episodes", "1", *TINY, "--out", "e", "--quiet", "--no-plots"]) == 0
+    assert capsys.readouterr().err == ""  # the paper's own law: its documented k1 is not warned about
     for _ in range(2):
-        assert main(["evaluate", "--episodes", "1", *TINY, "--out", str(tmp_path / "e"), "--quiet", "--no-plots"]) == 0
+        assert main(["evaluate", "--policy", "over_gains:make", "--episodes", "1", *TINY, "--out", "e", "--quiet",
+                     "--no-plots"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["enclosing-env evaluate: warning: HybridPolicy gains violate the paper's admissibility constraints "
                    "(docs/model.md; |v| <= v_max, |omega| <= omega_max not guaranteed): 0 < k1 <= delta*v_max/R: "
-                   "0.4 > 0.39933"]
+                   "0.5 > 0.39933"]
