@@ -19,16 +19,19 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numba
 import numpy as np
+from numba.core.dispatcher import Dispatcher
 
 # Kernels loop over environments with ``prange``; compiled serially it is ``range``.
 prange = range
 
-__all__ = ["JIT_DISABLED", "kernel", "inline", "prange", "set_threads", "threads", "check_threads", "pick",
+__all__ = ["JIT_DISABLED", "announce_compiling", "is_cached", "notice_compiling",
+           "kernel", "inline", "prange", "set_threads", "threads", "check_threads", "pick",
            "using_threads", "TWO_PI", "PI", "mod_2pi", "wrap", "angle_mod_2pi_s"]
 
 PI = math.pi
@@ -38,6 +41,52 @@ TWO_PI = 2.0 * math.pi
 JIT_DISABLED = bool(int(os.environ.get("NUMBA_DISABLE_JIT", "0") or "0"))
 
 _OPTIONS: dict[str, Any] = dict(cache=True, nogil=True, error_model="numpy")
+
+
+def _copy_callee_scopes_once() -> bool:
+    """Make numba's inliner copy a callee's IR in time linear in its size (compiling the kernels
+    then takes about half as long). ``InlineWorker.inline_ir`` deep-copies the callee block by
+    block, each with a fresh memo, so every block copies the function's whole scope — every
+    variable — again: quadratic in the size of a large ``inline="always"`` row function. Here
+    the blocks of one copy share one memo per source scope (as one ``deepcopy`` of all blocks
+    would: the same objects, shared as in the original IR). Returns whether it applies (numba's
+    module has the expected shape); otherwise numba is left as it is."""
+    import copy
+    import functools
+    import types
+
+    from numba.core import inline_closurecall as icc
+    from numba.core import ir
+
+    if getattr(icc, "_enclosing_env_linear_copies", False):
+        return True
+    if getattr(icc, "copy", None) is not copy or not callable(getattr(icc.InlineWorker, "inline_ir", None)):
+        return False
+    memos: list[dict[int, dict[int, Any]]] = []  # one registry per inline_ir call in progress
+
+    def deepcopy(x: Any, memo: dict[int, Any] | None = None) -> Any:
+        if memo is None and memos and isinstance(x, ir.Block):
+            memo = memos[-1].setdefault(id(x.scope), {})
+        return copy.deepcopy(x, memo)
+
+    original = icc.InlineWorker.inline_ir
+
+    @functools.wraps(original)
+    def inline_ir(self: Any, *args: Any, **kwargs: Any) -> Any:
+        memos.append({})
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            memos.pop()
+
+    icc.copy = types.SimpleNamespace(deepcopy=deepcopy, copy=copy.copy)
+    icc.InlineWorker.inline_ir = inline_ir
+    icc._enclosing_env_linear_copies = True
+    return True
+
+
+#: Whether ``_copy_callee_scopes_once`` applies to this numba.
+LINEAR_INLINE_COPIES = JIT_DISABLED or _copy_callee_scopes_once()
 
 
 def inline(fn: Callable) -> Callable:
@@ -51,6 +100,46 @@ def kernel(fn: Callable) -> Callable:
     """A batch loop over environments, compiled (serially: threads split the batch instead,
     see ``set_threads``)."""
     return numba.njit(**_OPTIONS)(fn)
+
+
+# ------------------------------------------------------------------ the first run
+# Compiling takes seconds (once per machine: ``cache=True``); the command line says so before it
+# starts (``announce_compiling``), so that a first run does not look hung.
+_NOTICE = {"enabled": False, "said": False}
+
+
+def is_cached(dispatcher: Any) -> bool:
+    """Whether numba's on-disk cache holds ``dispatcher`` compiled for this source and this CPU
+    (its index file, current, with an entry for this CPU and bytecode): False means its first call
+    compiles.
+    True for plain functions (``NUMBA_DISABLE_JIT=1``: nothing to compile)."""
+    cache = getattr(dispatcher, "_cache", None)
+    index = getattr(cache, "_cache_file", None)
+    if index is None:
+        return not isinstance(dispatcher, Dispatcher)
+    try:
+        overloads = index._load_index()  # {} when missing, from another numba or for older source
+        codegen = dispatcher.targetctx.codegen()
+        # an entry for this CPU and this bytecode (the key numba itself looks up)
+        return any(cache._index_key(key[0], codegen) == key for key in overloads)
+    except Exception:  # noqa: BLE001 - an unreadable index: numba recompiles, so it is not cached
+        return False
+
+
+def announce_compiling(enabled: bool = True) -> None:
+    """Let ``notice_compiling`` print (the command line turns it on; the library stays silent)."""
+    _NOTICE["enabled"] = bool(enabled)
+
+
+def notice_compiling(dispatchers: Sequence[Any], seconds: float) -> bool:
+    """Print, once per process and only when announcing is on, "compiling the simulator's kernels
+    (first run only, about N s)…" on stderr if any of ``dispatchers`` is not cached yet.
+    Returns whether it printed."""
+    if not _NOTICE["enabled"] or _NOTICE["said"] or JIT_DISABLED or all(is_cached(d) for d in dispatchers):
+        return False
+    _NOTICE["said"] = True
+    print(f"compiling the simulator's kernels (first run only, about {seconds:.0f} s)…", file=sys.stderr, flush=True)
+    return True
 
 
 # The thread count; 1 (serial) by default: this project's machines have two shared cores, and a
