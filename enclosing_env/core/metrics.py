@@ -12,7 +12,7 @@ import numpy as np
 
 from .jit import PI, TWO_PI, inline, kernel, pick, prange, wrap
 from .records import fast_record
-from .sensing import Measurements
+from .sensing import Measurements, _stable_sort
 
 
 @fast_record
@@ -196,7 +196,12 @@ def _min_distance_row(pos: np.ndarray, present: np.ndarray, masked: bool) -> flo
         y[k] = pos[keep[k], 1]
         if x[k] != x[k] or y[k] != y[k]:
             return np.nan
-    order = np.argsort(x)
+    # the project's own stable sort, not np.argsort: numba's quicksort costs seconds of compiling
+    # (the sweep's minimum does not depend on how ties in x are ordered)
+    order = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        order[k] = k
+    _stable_sort(order, m, x, np.empty(m, dtype=np.int64))
     for a in range(m):
         i = order[a]
         for c in range(a + 1, m):

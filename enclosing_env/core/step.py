@@ -75,6 +75,7 @@ from .sensing import (
     I_PLANES,
     Measurements,
     _range_flag,
+    _sense_kernel,
     _sense_row,
     measurements_from_planes,
     range_flags,
@@ -198,6 +199,14 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
     queue = np.zeros((B, act.delay, n, 2)) if act.delay else None
     state = SimState(robots, tgt, alive, present, fail_mask, fail_step, 0, root, episodes,
                      last_d=np.zeros((B, n)), bounds=bounds, queue=queue)
+    if P.fused:
+        return _reset_fused(P, state)
+    return _reset_staged(config, P, state)
+
+
+def _reset_staged(config: EnclosingConfig, P: Plan, state: SimState) -> tuple[SimState, Instant]:
+    """The first instant, stage by stage (any world model)."""
+    robots, tgt, alive, present, B, n = state.robots, state.target, state.alive, state.present, *state.alive.shape
     m, members = _sense(config, P, robots, tgt, alive, present)
     goal = _goal_view(config, m, members, alive, tgt, robots, np.zeros((B, n)))
     team = _team(config, goal, alive, robots, min_pairwise_distance(robots[..., :2], present))
@@ -311,10 +320,16 @@ def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
     nearest_col, neighbours_col = opt[FO_NEAREST_COL], opt[FO_NEIGHBOURS_COL]
     heterogeneous = bound.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
+    hold = k == 0  # the reset (``_reset_fused``): the team as it stands, measured as after a step
     for b in prange(B):
         q0, q = robots[b], new_robots[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
+            if hold:
+                q[i, 0], q[i, 1], q[i, 2] = q0[i, 0], q0[i, 1], q0[i, 2]
+                applied[b, i, 0], applied[b, i, 1] = 0.0, 0.0
+                clipped[b, i] = False
+                continue
             bv = bound[pick(b, heterogeneous), pick(i, heterogeneous)]
             v = _clip(actions[b, i, 0], -bv[0], bv[0])
             w = _clip(actions[b, i, 1], -bv[1], bv[1])
@@ -322,11 +337,13 @@ def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
             clipped[b, i] = v != actions[b, i, 0] or w != actions[b, i, 1]
             q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, dt)
         # 4. the physics trace: the same arcs at j·h, j = 1 … k − 1, then the end state
+        # (held: one instant, the start itself)
         md = np.inf
-        for j in range(k):
+        kk = 1 if hold else k
+        for j in range(kk):
             p = trace_pos[j, b]
             for i in range(n):
-                if j == k - 1:
+                if j == kk - 1:
                     p[i, 0], p[i, 1] = q[i, 0], q[i, 1]
                 else:
                     x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[b, i, 0], applied[b, i, 1],
@@ -370,6 +387,34 @@ def _fused_kernel(robots, actions, bound, last_d, prm, opt, weights,
                 o[neighbours_col + 1] = np.float32(F[_F_AB, i])
                 o[neighbours_col + 2] = np.float32(F[_F_BD, i])
                 o[neighbours_col + 3] = np.float32(F[_F_BB, i])
+
+
+def _reset_fused(P: Plan, state: SimState) -> tuple[SimState, Instant]:
+    """The first instant of the ideal world by the fused kernel holding the team still (k = 0:
+    no arc, no trace): the same bits as ``_reset_staged``, and a first run compiles one kernel
+    for reset and step instead of five."""
+    B, n = state.alive.shape
+    out = _fused_outputs(P, B, n)
+    hold = P.options.copy()
+    hold[FO_K] = 0
+    _fused_kernel(state.robots, np.zeros((B, n, 2)), P.bound3, state.last_d, P.params, hold, P.weights, *out)
+    FF, Bo, I, team, team_b, obs = out[2], out[3], out[4], out[9], out[10], out[11]
+    m = measurements_from_planes(FF, Bo, I, P.nearest, P.neighbours)
+    tm = TeamMetrics.of(team[0], team[1], team[2], team_b[0], team_b[1], team_b[2], team[3])
+    return dataclasses.replace(state, last_d=m.d), Instant(obs, m, m, tm, m)
+
+
+#: About how long compiling the kernels of a first ideal-world run, and of a first run with world
+#: models, takes on a two-core machine (s; `NUMBA_CACHE_DIR=$(mktemp -d) enclosing-env paper`).
+FIRST_COMPILE_S = {"ideal": 10.0, "models": 25.0}
+
+
+def first_kernels(config: EnclosingConfig) -> tuple[tuple[Any, ...], float]:
+    """The kernels whose cache tells whether a first reset and step of ``config`` compile (the
+    fused kernel in the ideal world; the staged sensing otherwise), and about how long it takes."""
+    if _fused_eligible(config):
+        return (_fused_kernel,), FIRST_COMPILE_S["ideal"]
+    return (_sense_kernel,), FIRST_COMPILE_S["models"]
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
