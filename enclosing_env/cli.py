@@ -72,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if extra:  # named after the subcommand, like its other usage errors
         return error(args.command, f"unrecognized arguments: {' '.join(extra)} (see {PROG} {args.command} --help)")
+    from .core.jit import announce_compiling
+
+    announce_compiling()  # a first run says that it compiles (once per machine), not silent for seconds
     try:
         apply_budget(args)  # ENCLOSING_ENV_BUDGET=tiny (the docs' tests): a token amount of work
         with warnings.catch_warnings():  # restores the caller's warning display afterwards

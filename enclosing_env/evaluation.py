@@ -369,7 +369,7 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
     batches = [ids_all[i:i + batch_size] for i in range(0, episodes, batch_size)]
     parts: list[dict[str, np.ndarray]] = []
     spacing_parts: list[np.ndarray] = []
-    bar = _progress_bar(episodes * N, progress_desc or f"evaluate n={config.n_agents}", progress)
+    bar = None  # started by the first step: a first run compiles until then, and a bar would sit at 0 %
     sims: dict[int, BatchSim] = {}
     t0 = time.perf_counter()
     try:
@@ -391,6 +391,8 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
                            trace=res.trace, alive=res.alive)
                 if observer is not None:
                     observer(k, sim, obs, res)
+                if bar is None and progress:
+                    bar = _progress_bar(episodes * N, progress_desc or f"evaluate n={config.n_agents}", progress)
                 if bar is not None and (k % 100 == 0 or k == N):
                     bar.update(B * (k - 100 * ((k - 1) // 100)))  # the steps since the last update
                     bar.set_postfix_str(f"batch {b}/{len(batches)}", refresh=False)

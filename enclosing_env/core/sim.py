@@ -14,7 +14,7 @@ import numpy as np
 
 from . import step as core_step
 from .config import EnclosingConfig, contains_bool, safe_repr, validate_states
-from .jit import check_threads, using_threads
+from .jit import check_threads, notice_compiling, using_threads
 from .metrics import TeamMetrics
 from .observation import layout_for
 from .sensing import Measurements
@@ -61,6 +61,7 @@ class BatchSim:
         if threads is not None:
             check_threads(threads)
         self.threads = threads
+        notice_compiling(*core_step.first_kernels(config))  # the command line's "compiling…" line
         self.config = config
         self.B = int(batch_size)
         self.n = config.n_agents
