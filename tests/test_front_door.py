@@ -46,6 +46,11 @@ def test_tiny_budget_caps_what_is_larger_and_keeps_what_is_smaller(monkeypatch: 
     assert args.episodes == 1 and args.cfg_max_time == 0.5
     args = apply_budget(parsers["train"].parse_args([]))
     assert args.timesteps == 512 and args.eval_episodes == 2 and args.eval_freq == 256
+    args = apply_budget(parsers["evaluate"].parse_args(["--preset", "realistic"]))
+    assert args.cfg_max_time == 21.0  # failures from t = 20 s on: the episode reaches past it
+    info = parsers["info"].parse_args(["--preset", "realistic"])
+    info.command = "info"
+    assert "cfg_max_time" not in vars(apply_budget(info))  # simulates nothing: shown as given
     monkeypatch.delenv(VARIABLE)
     assert apply_budget(parsers["evaluate"].parse_args([])).episodes == 200  # unset: nothing changes
 
@@ -125,3 +130,29 @@ def test_the_core_install_already_has_the_gymnasium_that_ray_pins() -> None:
     newer = [f"{major}.{minor}.{patch + 1}", f"{major}.{minor + 1}.0", f"{major + 1}.0.0"]
     assert core.specifier.contains(version), (str(core), version)
     assert not [v for v in newer if core.specifier.contains(v)], (str(core), version)  # pip would pick a newer one
+
+
+# ---------------------------------------------------------------------- the one command that writes docs/
+def test_publish_lists_its_jobs_and_stages_every_output_under_runs(tmp_path: Path, capsys) -> None:
+    from enclosing_env import publish
+
+    assert publish.main(["--list", "--root", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []  # --list runs nothing
+    for job in publish.JOBS:
+        assert f"{job.name}: " in text and all(f"docs/{job.dest}/{f}".replace("/./", "/") in text for f in job.files)
+        for flag, value in zip(job.argv, job.argv[1:]):
+            if flag in ("--out", "--figure", "--still"):
+                assert value.startswith("{out}"), (job.name, flag, value)  # staged, then copied
+
+
+def test_publish_regenerates_a_page_into_docs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    from enclosing_env import publish, reference
+
+    monkeypatch.setenv(VARIABLE, "tiny")
+    (tmp_path / "docs").mkdir()
+    assert publish.main(["--only", "observation", "paper_gif", "--root", str(tmp_path)]) == 0
+    assert (tmp_path / "docs" / "observation.md").read_text() == reference.document()
+    assert (tmp_path / "docs" / "img" / "paper.gif").stat().st_size > 1000
+    assert (tmp_path / "docs" / "img" / "paper_frame.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["docs", "runs"]

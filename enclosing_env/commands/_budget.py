@@ -31,18 +31,39 @@ def budget() -> str | None:
     return value or None
 
 
+#: Commands that simulate nothing: left as they are (``info`` shows the configuration as given).
+UNCAPPED = ("info",)
+
+
 def apply_budget(args: argparse.Namespace) -> argparse.Namespace:
     """Cap ``args`` (parsed options of any command) to the budget, in place; says so on stderr."""
-    if budget() is None:
+    if budget() is None or getattr(args, "command", None) in UNCAPPED:
         return args
     capped = []
     for name, cap in TINY.items():
         value = getattr(args, name, None)
-        if name == "cfg_max_time" and "cfg_max_time" not in vars(args) and hasattr(args, "preset"):
-            value = float("inf")  # not given: the preset's length, capped too
+        if name == "cfg_max_time" and hasattr(args, "preset"):
+            if "cfg_max_time" not in vars(args):
+                value = float("inf")  # not given: the preset's length, capped too
+            cap = _episode_cap(args, cap)
         if isinstance(value, (int, float)) and not isinstance(value, bool) and value > cap:
             setattr(args, name, cap)
             capped.append(f"{name.removeprefix('cfg_')}={cap:g}")
     if capped:
         print(f"{VARIABLE}=tiny: " + ", ".join(capped), file=sys.stderr)
     return args
+
+
+def _episode_cap(args: argparse.Namespace, cap: float) -> float:
+    """The episode length cap for the command's configuration: ``cap``, or just past the start of
+    its failure window when failures are on (a failure must fall inside the episode)."""
+    from ._options import config_from_options
+
+    try:
+        config = config_from_options(args)
+    except ValueError:  # the command itself reports it, as without a budget
+        return cap
+    if not config.failures.active:
+        return cap
+    t = config.failures.time
+    return float(max(cap, (t[0] if isinstance(t, tuple) else t) + 1.0))
