@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -305,7 +306,8 @@ def test_hybrid_spec_and_region_codes_match_the_policy() -> None:
     hybrid = pytest.importorskip("enclosing_env.policies.hybrid")
     assert [r.name for r in sorted(hybrid.Region)] == list(REGION_LABELS)
     cfg = EnclosingConfig.preset("paper", max_time=0.2)
-    with pytest.warns(UserWarning):  # the paper's k1 exceeds its bound by 0.17 %
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the paper's k1 over its bound is documented, not warned about
         policy = make_policy("hybrid", cfg)
     r = record_rollout(policy, cfg)
     assert r.regions is not None and set(np.unique(r.regions)) <= set(range(len(REGION_LABELS)))
