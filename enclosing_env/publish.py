@@ -35,6 +35,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .commands._budget import VARIABLE, budget
+
 #: The checkout this package runs from (its docs/ and baselines/).
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -127,6 +129,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--list", action="store_true", help="print each job's command and files; run nothing")
     p.add_argument("--root", type=Path, default=ROOT, help="the checkout whose docs/ is regenerated")
     args = p.parse_args(argv)
+    if not args.list and budget() is not None and args.root.resolve() == ROOT:
+        print(f"publish: error: {VARIABLE}=tiny makes token results; they are not published into "
+              f"{ROOT / 'docs'} (unset it, or give --root)", file=sys.stderr)
+        return 2
     jobs = [j for j in JOBS if args.only is None or j.name in args.only]
     for job in jobs:
         stage = Path("runs") / "publish" / job.name

@@ -120,11 +120,17 @@ def check_page(path: Path, cwd: Path) -> list[Block]:
     return ran
 
 
+def _docs_state() -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for p in (ROOT / "docs").rglob("*") if p.is_file()}
+
+
 @pytest.mark.parametrize("path", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_block_of_the_docs_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
+    before = _docs_state()
     check_page(path, tmp_path)
     assert not (tmp_path / "docs").exists(), f"{path.name}: a block wrote into docs/"
+    assert _docs_state() == before, f"{path.name}: a block wrote into the checkout's docs/"
 
 
 # ---------------------------------------------------------------------- the checker itself

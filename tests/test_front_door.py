@@ -150,6 +150,10 @@ def test_publish_regenerates_a_page_into_docs(tmp_path: Path, monkeypatch: pytes
     from enclosing_env import publish, reference
 
     monkeypatch.setenv(VARIABLE, "tiny")
+    before = (publish.ROOT / "docs" / "observation.md").stat().st_mtime_ns
+    assert publish.main(["--only", "observation"]) == 2  # token results never reach the checkout's docs/
+    assert "are not published" in capsys.readouterr().err
+    assert (publish.ROOT / "docs" / "observation.md").stat().st_mtime_ns == before
     (tmp_path / "docs").mkdir()
     assert publish.main(["--only", "observation", "paper_gif", "--root", str(tmp_path)]) == 0
     assert (tmp_path / "docs" / "observation.md").read_text() == reference.document()
