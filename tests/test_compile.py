@@ -82,6 +82,27 @@ def test_an_ideal_world_first_run_compiles_the_fused_kernel_and_no_staged_one(tm
                         "metrics._min_distance_kernel"}, names
 
 
+def test_a_world_model_run_compiles_one_specialisation_per_kernel(tmp_path: Path) -> None:
+    """Views and broadcasts passed to a kernel (robots[..., :2], broadcast_to) compiled a second
+    layout of five kernels; the callers pass contiguous arrays. Only ``_hold_kernel`` has two, one
+    per dtype (observations are float32, readings float64)."""
+    import pickle
+
+    code = ("import numpy as np; from enclosing_env import BatchSim, EnclosingConfig\n"
+            "sim = BatchSim(EnclosingConfig.preset('realistic'), 2); sim.reset(seed=0)\n"
+            "for _ in range(3): sim.step(np.zeros((2, sim.n, 2)))\n")
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=600)
+    counts = {}
+    for path in tmp_path.rglob("*.nbi"):
+        with path.open("rb") as fh:
+            pickle.load(fh)  # numba's version
+            _, overloads = pickle.loads(fh.read())
+        counts[path.name.split("-")[0]] = len(overloads)
+    assert len(counts) > 10 and counts.pop("sensors._hold_kernel") == 2
+    assert {name: c for name, c in counts.items() if c != 1} == {}
+
+
 # ---------------------------------------------------------------------- numba's inliner
 def test_inlining_copies_a_callees_scope_once_per_copy(monkeypatch: pytest.MonkeyPatch) -> None:
     """numba deep-copies an inlined callee block by block; with a fresh memo each, every block

@@ -80,6 +80,8 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     so that the half-open interval really holds.
     """
     a = _f64(a)
+    if not a.flags.c_contiguous:  # one compiled layout: a strided view would add a second
+        a = a.copy()
     out = np.empty(a.shape)
     _wrap_kernel(a.reshape(-1), out.reshape(-1))
     return out

@@ -231,6 +231,7 @@ def min_pairwise_distance(pos: np.ndarray, present: np.ndarray | None = None) ->
     robots. Both give the same bits: a pair's distance is hypot(|Δx|, |Δy|) whichever robot
     comes first (IEEE subtraction is sign-symmetric).
     """
+    pos = np.ascontiguousarray(pos)  # one compiled layout: callers pass views such as robots[..., :2]
     if present is None:
         return _min_distance_kernel(pos, _NO_MASK, False)
     return _min_distance_kernel(pos, present, True)
@@ -332,7 +333,9 @@ def target_frame_heading_error(m: Measurements, heading: np.ndarray, speed: np.n
     speed = np.asarray(speed, dtype=np.float64)
     if speed.shape != m.phi.shape:
         speed = np.broadcast_to(speed, m.phi.shape)
-    return _target_frame_kernel(m.phi, m.theta_e, heading, speed, target_vel)
+    # contiguous inputs: one compiled specialisation (views and broadcasts would each add one)
+    return _target_frame_kernel(m.phi, m.theta_e, np.ascontiguousarray(heading), np.ascontiguousarray(speed),
+                                target_vel)
 
 
 def convergence_time(holds: np.ndarray, times: np.ndarray) -> np.ndarray:

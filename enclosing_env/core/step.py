@@ -252,8 +252,9 @@ def step(config: EnclosingConfig, state: SimState, actions: np.ndarray) -> tuple
         pres_tr, alive_tr = new_present[None], new_alive[None]
     else:
         j = np.arange(1, k, dtype=np.float64)[:, None, None] * h           # (k−1, 1, 1)
-        mid = unicycle_step(np.broadcast_to(state.robots, (k - 1, B, n, 3)), a[None],
-                            np.minimum(j, tau) if fl.active else j)
+        # robots[None]: the kernel broadcasts its size-1 axes itself (a broadcast_to view, read-only
+        # and strided, would compile a second specialisation)
+        mid = unicycle_step(state.robots[None], a[None], np.minimum(j, tau) if fl.active else j)
         pos = np.concatenate([mid[..., :2], robots[None, ..., :2]])
         if failing.any():
             jf = (state.fail_step - s * k)[None, :, None]                    # failure substep

@@ -233,7 +233,8 @@ def advance_target(motion: TargetMotion, tgt: TargetState, h: float, k: int, dt:
     _target_kernel(kind, tgt.pos, tgt.vel, tgt.phase, tgt.centre, times, float(s), float(h), float(motion.radius),
                    motion.clockwise, motion.heading_noise * np.sqrt(h),
                    tgt.phase[:, None] if increments is None else np.asarray(increments, np.float64),
-                   increments is not None, motion.turn_rate * h, np.asarray(robots, np.float64), present,
+                   increments is not None, motion.turn_rate * h, np.asarray(robots, np.float64),
+                   np.ascontiguousarray(present),  # one compiled layout (a view would add a second)
                    float(d0_radius), traj, new_pos, new_vel, new_phase)
     if kind in (1, 3):  # closed forms: the phase and centre stay those of t = 0
         return traj, TargetState(new_pos, tgt.vel if kind == 1 else new_vel, tgt.phase, tgt.centre)
