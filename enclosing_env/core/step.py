@@ -407,7 +407,7 @@ def _reset_fused(P: Plan, state: SimState) -> tuple[SimState, Instant]:
 
 #: About how long compiling the kernels of a first ideal-world run, and of a first run with world
 #: models, takes on a two-core machine (s; `NUMBA_CACHE_DIR=$(mktemp -d) enclosing-env paper`).
-FIRST_COMPILE_S = {"ideal": 10.0, "models": 20.0}
+FIRST_COMPILE_S = {"ideal": 10.0, "models": 15.0}
 
 
 def first_kernels(config: EnclosingConfig) -> tuple[tuple[Any, ...], float]:
