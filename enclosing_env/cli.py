@@ -16,6 +16,7 @@ import warnings
 from collections.abc import Sequence
 
 from . import commands
+from .commands._budget import apply_budget
 
 PROG = "enclosing-env"
 
@@ -72,7 +73,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # for commands that record their command line
     if extra:  # named after the subcommand, like its other usage errors
         return error(args.command, f"unrecognized arguments: {' '.join(extra)} (see {PROG} {args.command} --help)")
+    from .core.jit import announce_compiling
+
+    announce_compiling()  # a first run says that it compiles (once per machine), not silent for seconds
     try:
+        apply_budget(args)  # ENCLOSING_ENV_BUDGET=tiny (the docs' tests): a token amount of work
         with warnings.catch_warnings():  # restores the caller's warning display afterwards
             warnings.showwarning = _one_line_warning(args.command)
             return int(mods[args.command].run(args) or 0)

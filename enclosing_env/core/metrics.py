@@ -13,7 +13,7 @@ import numpy as np
 
 from .jit import PI, TWO_PI, inline, kernel, pick, prange, wrap
 from .records import fast_record
-from .sensing import Measurements
+from .sensing import Measurements, _stable_sort
 
 
 @fast_record
@@ -214,7 +214,12 @@ def _min_distance_row(pos: np.ndarray, present: np.ndarray, masked: bool) -> flo
         y[k] = pos[keep[k], 1]
         if x[k] != x[k] or y[k] != y[k]:
             return np.nan
-    order = np.argsort(x)
+    # the project's own stable sort, not np.argsort: numba's quicksort costs seconds of compiling
+    # (the sweep's minimum does not depend on how ties in x are ordered)
+    order = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        order[k] = k
+    _stable_sort(order, m, x, np.empty(m, dtype=np.int64))
     for a in range(m):
         i = order[a]
         for c in range(a + 1, m):
@@ -244,6 +249,7 @@ def min_pairwise_distance(pos: np.ndarray, present: np.ndarray | None = None) ->
     robots. Both give the same bits: a pair's distance is hypot(|Δx|, |Δy|) whichever robot
     comes first (IEEE subtraction is sign-symmetric).
     """
+    pos = np.ascontiguousarray(pos)  # one compiled layout: callers pass views such as robots[..., :2]
     if present is None:
         return _min_distance_kernel(pos, _NO_MASK, False)
     return _min_distance_kernel(pos, present, True)
@@ -345,7 +351,9 @@ def target_frame_heading_error(m: Measurements, heading: np.ndarray, speed: np.n
     speed = np.asarray(speed, dtype=np.float64)
     if speed.shape != m.phi.shape:
         speed = np.broadcast_to(speed, m.phi.shape)
-    return _target_frame_kernel(m.phi, m.theta_e, heading, speed, target_vel)
+    # contiguous inputs: one compiled specialisation (views and broadcasts would each add one)
+    return _target_frame_kernel(m.phi, m.theta_e, np.ascontiguousarray(heading), np.ascontiguousarray(speed),
+                                target_vel)
 
 
 def convergence_time(holds: np.ndarray, times: np.ndarray) -> np.ndarray:

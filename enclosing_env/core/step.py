@@ -68,6 +68,7 @@ from .sensing import (
     SenseParams,
     _range_flag,
     _sense_envs,
+    _sense_kernel,
     _sense_rows,
     measurements_from_rows,
     range_flags,
@@ -264,7 +265,9 @@ def staged_step(config: EnclosingConfig, state: SimState, actions: np.ndarray, p
         pres_tr, alive_tr = new_present[None], new_alive[None]
     else:
         j = np.arange(1, k, dtype=np.float64)[:, None, None] * h           # (k−1, 1, 1)
-        mid = unicycle_step(np.broadcast_to(state.robots, (k - 1, B, n, 3)), a[None],
+        # robots[None]: the kernel broadcasts its size-1 axes itself (a broadcast_to view, read-only
+        # and strided, would compile a second specialisation)
+        mid = unicycle_step(state.robots[None], a[None],
                             np.minimum(j, tau) if fl.active else j)
         pos = np.concatenate([mid[..., :2], robots[None, ..., :2]])
         if failing.any():
@@ -458,6 +461,19 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
                                  r.nearest_bearing[b, i]))
             _extra_columns(o, p, (1.0 if r.nearest[b, i] else 0.0, r.nearest_dist[b, i], r.nearest_bearing[b, i]),
                            (r.ahead_dist[b, i], r.ahead_bearing[b, i], r.behind_dist[b, i], r.behind_bearing[b, i]))
+
+
+#: About how long compiling the kernels of a first ideal-world run, and of a first run with world
+#: models, takes on a two-core machine (s; `NUMBA_CACHE_DIR=$(mktemp -d) enclosing-env paper`).
+FIRST_COMPILE_S = {"ideal": 15.0, "models": 15.0}
+
+
+def first_kernels(config: EnclosingConfig) -> tuple[tuple[Any, ...], float]:
+    """The kernels whose cache tells whether a first reset and step of ``config`` compile (the
+    fused kernel in the ideal world; the staged sensing otherwise), and about how long it takes."""
+    if _fused_eligible(config):
+        return (_fused_kernel,), FIRST_COMPILE_S["ideal"]
+    return (_sense_kernel,), FIRST_COMPILE_S["models"]
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
