@@ -122,7 +122,9 @@ def test_the_notice_is_printed_once_and_only_for_a_cold_cache(monkeypatch: pytes
     monkeypatch.setitem(jit._NOTICE, "said", False)
     monkeypatch.setitem(jit._NOTICE, "enabled", True)
     warm = core_step._fused_kernel
-    BatchSim(EnclosingConfig(n_agents=3), 1).reset(seed=0)  # compiled (or loaded) here
+    sim = BatchSim(EnclosingConfig(n_agents=3), 1)
+    sim.reset(seed=0)
+    sim.step(np.zeros((1, 3, 2)))  # compiled (or loaded) here
     assert jit.is_cached(warm) or jit.JIT_DISABLED
     assert not jit.notice_compiling([warm], 5.0)
 
