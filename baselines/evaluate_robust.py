@@ -28,8 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from enclosing_env.policies.estimator import Estimator
-from enclosing_env.policies.safety_filter import SafetyFilter
+from enclosing_env.policies.onboard import Estimator, SafetyFilter
 from enclosing_env.reporting import markdown_table, write_rows_csv
 from enclosing_env.robustness import ROW_KEYS, Condition, conditions, headline, plot, run_study
 from enclosing_env.training.sb3 import SB3Policy, check_held_out, load_controller
@@ -141,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filter-params", type=json.loads, default=None, metavar="JSON",
                    help="the safety filter's parameters for --filter/--filter-only (e.g. '{\"d_min\": 0.45}')")
     p.add_argument("--estimator", type=json.loads, default=None, metavar="JSON",
-                   help='evaluate each model behind policies.estimator.Estimator with these parameters '
+                   help='evaluate each model behind policies.onboard.Estimator with these parameters '
                         '(e.g. \'{"accel": 0.5}\'), instead of as its run directory says')
     p.add_argument("--noise", type=float, nargs="*", default=[0.003, 0.01, 0.03, 0.1], help="sweep: noise σ")
     p.add_argument("--speeds", type=float, nargs="*", default=[0.1, 0.3, 1.0], help="sweep: target speeds (m/s)")

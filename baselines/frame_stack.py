@@ -22,7 +22,7 @@ import numpy as np
 
 from enclosing_env.core.observation import layout_for
 from enclosing_env.evaluation import evaluate, summarize
-from enclosing_env.policies.safety_filter import SafetyFilter
+from enclosing_env.policies.onboard import SafetyFilter
 from enclosing_env.training.mixture import MixtureVecEnv, mixture_config, parse_conditions
 from enclosing_env.training.sb3 import PPO_DEFAULTS, SB3Policy
 from enclosing_env.training.task import evaluation_config

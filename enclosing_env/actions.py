@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core.config import EnclosingConfig
+from .core.config import EnclosingConfig, action_box
 
 
 class ActionScaler:
@@ -18,7 +18,7 @@ class ActionScaler:
 
     def __init__(self, config: EnclosingConfig) -> None:
         self.normalized = config.action_mode == "normalized"
-        self.scale = np.array(config.action_scale or (config.v_max, config.omega_max), dtype=np.float64)
+        self.scale = np.array(action_box(config), dtype=np.float64)
         self.scale.flags.writeable = False
 
     def to_physical(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

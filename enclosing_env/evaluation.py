@@ -334,7 +334,7 @@ def evaluate(policy: Policy, config: EnclosingConfig, episodes: int, seed: int =
     the same config and seed face exactly the same starts, and the rows do not depend on
     ``batch_size`` (for a policy that acts on each observation independently). The policy's
     actions are physical (v, ω) whatever ``config.action_mode``. A stateful policy (one with a
-    ``reset()`` method, such as ``policies.estimator.Estimator``) is reset after every batch's
+    ``reset()`` method, such as ``policies.onboard.Estimator``) is reset after every batch's
     reset, before its first action.
     ``near_distance``: the near-collision distance (m); ``final_window``: the length (s) of the final
     window (success, steady errors); ``record_spacing``: keep e_ψ every ``spacing_stride`` steps.

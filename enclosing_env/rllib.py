@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
-from .core.config import EnclosingConfig
+from .core.config import EnclosingConfig, action_box
 from .env import ENV_ID, EnclosingParallelEnv
 
 DEFAULT_ENV_NAME = ENV_ID  # the same name as in PettingZoo's registry
@@ -258,7 +258,7 @@ class RLlibPolicy:
             raise ValueError(f"got {len(self.modules)} modules: need 1 (shared) or n_agents={config.n_agents}")
         space = EnclosingParallelEnv(config=config).action_spaces["robot_0"]
         self._low, self._high = space.low.astype(np.float64), space.high.astype(np.float64)
-        self._scale = (np.array(config.action_scale or (config.v_max, config.omega_max), np.float64)
+        self._scale = (np.array(action_box(config), np.float64)
                        if config.action_mode == "normalized" else None)
         for m in self.modules:
             m.eval()

@@ -8,8 +8,7 @@ import pytest
 
 from enclosing_env.experiments import protocol
 from enclosing_env.experiments.entries import ScriptedRun, label, parse_wrap
-from enclosing_env.policies.estimator import Estimator
-from enclosing_env.policies.safety_filter import SafetyFilter
+from enclosing_env.policies.onboard import Estimator, SafetyFilter
 from enclosing_env.training.entries import replicas, resolve
 
 MODELS = Path(__file__).resolve().parents[1] / "baselines" / "models"

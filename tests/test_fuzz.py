@@ -27,6 +27,7 @@ from enclosing_env.core.config import (
     MIN_MAGNITUDE,
     EnclosingConfig,
     RewardWeights,
+    action_box,
     safe_repr,
 )
 from enclosing_env.core.sim import BatchSim
@@ -169,7 +170,7 @@ def test_valid_configurations_stay_finite(kw: dict[str, Any], data: st.DataObjec
         if source == "hybrid":
             arr = policy.act(np.stack([obs[a] for a in env.possible_agents]))
             if c.action_mode == "normalized":
-                arr = arr / np.array(c.action_scale or (c.v_max, c.omega_max))
+                arr = arr / np.array(action_box(c))
         else:
             scale = {"zero": 0.0, "box": 1.0, "beyond": 3.0, "huge": 1e300 / max(bound.max(), 1.0)}[source]
             arr = rng.uniform(-1, 1, (c.n_agents, 2)) * bound * scale
@@ -199,7 +200,7 @@ def test_valid_configurations_stay_finite_in_batchsim(kw: dict[str, Any], B: int
     for _ in range(min(c.n_steps, 60)):
         a = policy.act(obs)
         if c.action_mode == "normalized":
-            a = a / np.array(c.action_scale or (c.v_max, c.omega_max))
+            a = a / np.array(action_box(c))
         res = sim.step(a)
         obs = res.obs
         for name, arr in (("obs", obs), ("reward", res.reward), ("state", sim.state),

@@ -100,8 +100,7 @@ def test_the_estimator_and_the_safety_filter_refuse_observations_that_are_not_re
     from controller_checks import real_obs
 
     from enclosing_env.core.config import EnclosingConfig
-    from enclosing_env.policies.estimator import Estimator
-    from enclosing_env.policies.safety_filter import SafetyFilter
+    from enclosing_env.policies.onboard import Estimator, SafetyFilter
 
     cfg = EnclosingConfig(n_agents=3, dt=0.1, obs_mode="rl", obs_extras=("rates", "age"))
     ctrl = Estimator(_Anything(), cfg) if wrapper == "Estimator" else SafetyFilter(_Anything(), cfg)

@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from enclosing_env.cli import main  # noqa: E402
-from enclosing_env.policies.estimator import Estimator, EstimatorParams  # noqa: E402
+from enclosing_env.policies.onboard import Estimator, EstimatorParams  # noqa: E402
 from enclosing_env.training.estimated import EstimatedVecEnv  # noqa: E402
 from enclosing_env.training.mixture import MixtureVecEnv  # noqa: E402
 from enclosing_env.training.sb3 import load_controller  # noqa: E402
@@ -64,13 +64,13 @@ def test_an_ended_episode_restarts_its_estimates_and_its_terminal_observation_is
         venv.step_async(np.zeros((venv.num_envs, 2)))
         _, _, dones, _ = venv.step_wait()
         assert not dones.any()
-    before = est.x.copy()
+    before = est.target.x.copy()
     venv.step_async(np.zeros((venv.num_envs, 2)))
     obs, _, dones, infos = venv.step_wait()
     assert dones.all()
     # every slot restarted from its new reading: the target estimate is that reading's point
-    assert not np.allclose(est.x[:, :2], before[:, :2])
-    np.testing.assert_array_equal(est.pose, 0.0)
+    assert not np.allclose(est.target.x[:, :2], before[:, :2])
+    np.testing.assert_array_equal(est.odometry.pose, 0.0)
     lay = est._layout
     raw_d = venv.venv.envs[1].sim.observed.d.ravel()
     np.testing.assert_allclose(obs[cfg.n_agents:, lay["d_target"]], raw_d, rtol=1e-6)

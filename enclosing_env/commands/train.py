@@ -44,7 +44,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="start from a trained SB3 run directory's weights and normalisation (fine-tuning; new "
                         "observation fields start with zero weight)")
     p.add_argument("--estimator", type=json_object, default=None, metavar="JSON",
-                   help="train behind the onboard estimator (policies.estimator) with these parameters, '{}' "
+                   help="train behind the onboard estimator (policies.onboard) with these parameters, '{}' "
                         "for its defaults; recorded in config.json, so the model is evaluated behind it too")
     p.add_argument("--command-scale", type=float, nargs=2, default=None, metavar=("V", "OMEGA"),
                    help="with --estimator: the environments' action box for the real command (m/s, rad/s), when "

@@ -500,3 +500,9 @@ def contains_bool(value: Any) -> bool:
     if isinstance(value, (bool, np.bool_)):
         return True
     return isinstance(value, (list, tuple)) and any(contains_bool(v) for v in value)
+
+
+def action_box(config: EnclosingConfig) -> tuple[float, float]:
+    """The (v, ω) scale of a normalised action: ``config.action_scale`` if set, else (v̄, ω̄)."""
+    v, w = config.action_scale or (config.v_max, config.omega_max)
+    return float(v), float(w)

@@ -6,9 +6,9 @@ a *composition*: the onboard components around it, innermost first. Two componen
 they nest one way only, so the order they are named in does not matter:
 
 =================  ===========================================================================
-``safety_filter``  ``policies.safety_filter.SafetyFilter`` around the controller: keeps each
+``safety_filter``  ``policies.onboard.SafetyFilter`` around the controller: keeps each
                    command's arc clear of robots, of Z0 and of D0's edge
-``estimator``      ``policies.estimator.Estimator`` outermost: filters the readings the
+``estimator``      ``policies.onboard.Estimator`` outermost: filters the readings the
                    controller (and the filter) sees and turns its action into the real command
 =================  ===========================================================================
 
@@ -75,8 +75,7 @@ def compose(policy: Any, config: EnclosingConfig, composition: Composition) -> t
     """``policy`` (reading ``config``'s observations) inside the components of ``composition``,
     and the configuration to evaluate the result in (the components add the observation groups
     they read). ``ValueError`` naming the component if its parameters are refused."""
-    from ..policies.estimator import Estimator
-    from ..policies.safety_filter import SafetyFilter
+    from ..policies.onboard import Estimator, SafetyFilter
 
     builders = {"safety_filter": SafetyFilter, "estimator": Estimator}
     ctrl, cfg = policy, config

@@ -15,7 +15,7 @@ class Policy(Protocol):
     """Maps observations (..., obs_dim) — e.g. (B, n, obs_dim) or (obs_dim,) — to physical
     actions (..., 2) = (v, ω). Pure: the same observation gives the same action — except a
     controller with memory, which also has ``reset()`` (called when its episodes start; see
-    ``policies.estimator``)."""
+    ``policies.onboard``)."""
 
     def act(self, obs: np.ndarray) -> np.ndarray: ...
 

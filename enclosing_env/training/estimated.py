@@ -1,5 +1,5 @@
 """Training behind the onboard estimator: an SB3 ``VecEnvWrapper`` that puts
-``policies.estimator.Estimator`` between the environment and the learner.
+``policies.onboard.Estimator`` between the environment and the learner.
 
 ``EstimatedVecEnv(venv, config, params)`` wraps a parameter-sharing VecEnv (one slot per robot,
 ``vector.EnclosingVecEnv`` or ``training.mixture.MixtureVecEnv``) whose observations have
@@ -28,8 +28,8 @@ import copy
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
 
-from ..core.config import EnclosingConfig
-from ..policies.estimator import Estimator, EstimatorParams
+from ..core.config import EnclosingConfig, action_box
+from ..policies.onboard import Estimator, EstimatorParams
 
 
 class _NoInner:
@@ -44,7 +44,7 @@ class EstimatedVecEnv(VecEnvWrapper):
                  command_scale: tuple[float, float] | None = None) -> None:
         super().__init__(venv)
         self.estimator = Estimator(_NoInner(), config, params)
-        scale = np.array(config.action_scale or (config.v_max, config.omega_max), dtype=np.float64)
+        scale = np.array(action_box(config), dtype=np.float64)
         self._scale = scale
         if command_scale is None:
             self._command = scale
@@ -59,7 +59,7 @@ class EstimatedVecEnv(VecEnvWrapper):
             self._command = np.array(box, dtype=np.float64)
         inner = getattr(venv, "config", None)  # EnclosingVecEnv and MixtureVecEnv hold theirs
         if isinstance(inner, EnclosingConfig) and inner.action_mode == "normalized":
-            box = tuple(float(x) for x in (inner.action_scale or (inner.v_max, inner.omega_max)))
+            box = action_box(inner)
             if box != tuple(self._command.tolist()):
                 raise ValueError(f"the wrapped environment's action_scale={box!r} is not the command's "
                                  f"{tuple(self._command.tolist())!r} (give command_scale= the environment's)")

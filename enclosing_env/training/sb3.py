@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.config import EnclosingConfig, safe_repr
+from ..core.config import EnclosingConfig, action_box, safe_repr
 from ..policies.base import real_observation
 from ..reporting import prepare_output_dir, write_rows_csv
 from .task import EVAL_DEFAULTS, LEARNING_CURVE_COLUMNS, best_key, evaluation_config, learning_curve_row
@@ -64,7 +64,7 @@ class SB3Policy:
             clip_obs, eps = float(vecnormalize.clip_obs), float(vecnormalize.epsilon)
         else:
             mean, var, clip_obs, eps = np.zeros(dim), np.ones(dim), math.inf, 0.0
-        scale = np.array(config.action_scale or (config.v_max, config.omega_max), np.float64)
+        scale = np.array(action_box(config), np.float64)
         return cls(model, mean, var, clip_obs, eps, scale, deterministic)
 
     @classmethod
@@ -190,8 +190,7 @@ class _Unloaded:
 def _wrapped(ctrl: Any, meta: dict[str, Any], run_dir: str) -> Any:
     """``ctrl`` behind the wrappers ``meta`` asks for (``WRAPPER_KEYS``, innermost first), each with
     ``train_config`` and ``run_meta``. ``ValueError`` naming the directory for bad parameters."""
-    from ..policies.estimator import Estimator
-    from ..policies.safety_filter import SafetyFilter
+    from ..policies.onboard import Estimator, SafetyFilter
 
     builders = {"safety_filter": lambda inner, p: SafetyFilter(inner, inner.train_config, **p),
                 "estimator": lambda inner, p: Estimator(inner, inner.train_config, **p)}
@@ -214,9 +213,9 @@ def _wrapped(ctrl: Any, meta: dict[str, Any], run_dir: str) -> Any:
 
 def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
     """The controller a run directory describes: its ``SB3Policy``, wrapped in the safety filter
-    (``policies.safety_filter.SafetyFilter``) when its config.json has a ``"safety_filter"``
+    (``policies.onboard.SafetyFilter``) when its config.json has a ``"safety_filter"``
     object (the filter's parameters; ``{}`` for the defaults), and that in the onboard estimator
-    (``policies.estimator.Estimator``, outermost) when it has an ``"estimator"`` object (the
+    (``policies.onboard.Estimator``, outermost) when it has an ``"estimator"`` object (the
     estimator's parameters). Either way the result has ``train_config`` (the configuration to
     evaluate it in: the filter's adds the nearest-robot group) and ``run_meta``. ``ValueError`` if
     it is not a trained model or the parameters are bad (``check_model_dir``: all of it is checked
@@ -281,7 +280,7 @@ def _callbacks(run_dir: Path, eval_cfgs: list[tuple[str, EnclosingConfig]], eval
             vn = self.model.get_vec_normalize_env()
             pol: Any = SB3Policy.from_model(self.model, vn, self.training_env_config)
             if estimator is not None:
-                from ..policies.estimator import Estimator
+                from ..policies.onboard import Estimator
                 pol = Estimator(pol, self.training_env_config, estimator)
             per = eval_episodes if len(eval_cfgs) == 1 else max(10, -(-eval_episodes // len(eval_cfgs)))
             pooled: dict[str, list[np.ndarray]] = {}
@@ -396,7 +395,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     training-time evaluation shares its episodes among ``eval_conditions`` (default: the same
     conditions; validation split). ``init_model``: a run directory whose weights and
     normalisation statistics start this run (fine-tuning; ``warm_start``). ``estimator``: the
-    parameters of ``policies.estimator.Estimator`` (``{}``: its defaults) — the learner trains
+    parameters of ``policies.onboard.Estimator`` (``{}``: its defaults) — the learner trains
     behind it (``training.estimated.EstimatedVecEnv``), its evaluations run behind it, and the
     run's config.json records them so that ``load_controller`` puts the model behind it too.
     ``command_scale`` (with ``estimator``): the environments' action box (v, ω) for the real
@@ -427,7 +426,7 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     if estimator is not None:
         from dataclasses import asdict
 
-        from ..policies.estimator import EstimatorParams
+        from ..policies.onboard import EstimatorParams
         est_params = EstimatorParams.of(estimator)
     if command_scale is not None:
         if est_params is None:

@@ -12,7 +12,8 @@ from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.observation import RL_FIELDS, layout_for, rl_features
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.evaluation import evaluate
-from enclosing_env.policies.estimator import Estimator, EstimatorParams, _dominant, _random_walk, _walk_gain
+from enclosing_env.policies.onboard import Estimator, EstimatorParams
+from enclosing_env.policies.onboard._stats import dominant, random_walk, walk_gain
 from enclosing_env.policies.registry import make_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::enclosing_env.policies.hybrid.GainBoundWarning")
@@ -163,11 +164,11 @@ def test_the_readings_noise_is_measured_from_second_differences():
     noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.0})
     est = Estimator(Recorder(noisy), noisy)
     _roll(noisy, est, 300, B=8)
-    np.testing.assert_allclose(np.sqrt(np.median(est.meas_var, axis=0)), [0.03, 0.02], rtol=0.25)
+    np.testing.assert_allclose(np.sqrt(np.median(est.target.meas_var, axis=0)), [0.03, 0.02], rtol=0.25)
     exact = Estimator(Recorder(CFG), CFG)
     _roll(CFG, exact, 300, B=8)
     # exact readings: the prior (sigma_d, sigma_alpha = 0.1) has decayed to almost nothing
-    assert np.sqrt(np.median(exact.meas_var, axis=0)).max() < 0.01
+    assert np.sqrt(np.median(exact.target.meas_var, axis=0)).max() < 0.01
 
 
 @pytest.mark.parametrize("world, detected", [({"actuator_noise": {"v": 0.1, "omega": 0.1}}, True),
@@ -178,9 +179,9 @@ def test_actuation_noise_is_detected_only_where_there_is_some(world, detected):
     est = Estimator(Recorder(cfg), cfg)
     _roll(cfg, est, 300, B=8)
     if detected:
-        assert est.odo_on.mean() > 0.5
+        assert est.target.odo_on.mean() > 0.5
     else:
-        assert not est.odo_on.any()
+        assert not est.target.odo_on.any()
 
 
 def test_a_random_walk_is_told_from_white_noise_by_the_steps_lag_one_product():
@@ -197,44 +198,44 @@ def test_a_random_walk_is_told_from_white_noise_by_the_steps_lag_one_product():
     both = stats(np.cumsum(np.sqrt(q) * g.standard_normal(T)) + np.sqrt(r) * g.standard_normal(T))
     np.testing.assert_allclose(white, [2 * r, -r], rtol=0.02)
     np.testing.assert_allclose(walk, [q, 0.0], atol=0.02)
-    assert _random_walk(white, 0.0) < 0.05 * r
-    np.testing.assert_allclose(_random_walk(walk, 0.0), q, rtol=0.03)
-    np.testing.assert_allclose(_random_walk(both, 0.0), q, rtol=0.1)
+    assert random_walk(white, 0.0) < 0.05 * r
+    np.testing.assert_allclose(random_walk(walk, 0.0), q, rtol=0.03)
+    np.testing.assert_allclose(random_walk(both, 0.0), q, rtol=0.1)
     # the margin removes margin × the white variance: nothing is left of white noise's scatter
-    assert _random_walk(np.array([2 * r * 1.1, -r]), 0.6) == 0.0
-    np.testing.assert_allclose(_random_walk(np.array([4.0 + 2 * 0.5, -0.5]), 0.6), 4.0 - 0.6 * 0.5)
+    assert random_walk(np.array([2 * r * 1.1, -r]), 0.6) == 0.0
+    np.testing.assert_allclose(random_walk(np.array([4.0 + 2 * 0.5, -0.5]), 0.6), 4.0 - 0.6 * 0.5)
 
 
 def test_the_walk_gain_is_the_steady_state_kalman_gain():
     q, r = np.array([0.0, 1e-4, 1.0, 100.0, 1.0]), np.array([1.0, 1.0, 1.0, 1.0, 0.0])
     rho = q / np.maximum(r, 1e-300)
     expected = np.where(r > 0, (np.sqrt(rho ** 2 + 4 * rho) - rho) / 2, 1.0)
-    np.testing.assert_allclose(_walk_gain(q, r), expected, rtol=1e-9)
+    np.testing.assert_allclose(walk_gain(q, r), expected, rtol=1e-9)
     # it is the fixed point of P⁻ = P⁺ + q, K = P⁻/(P⁻ + r), P⁺ = (1 − K)P⁻
     P = 1.0
     for _ in range(2000):
         K = (P + 1.0) / (P + 1.0 + 1.0)
         P = (1 - K) * (P + 1.0)
-    np.testing.assert_allclose(_walk_gain(np.array(1.0), np.array(1.0)), K, rtol=1e-9)
+    np.testing.assert_allclose(walk_gain(np.array(1.0), np.array(1.0)), K, rtol=1e-9)
 
 
 def test_drift_of_the_dead_reckoning_is_detected_within_seconds_and_not_under_sensor_noise():
     act = CFG.replace(actuator_noise={"v": 0.1, "omega": 0.1})
     est = Estimator(Recorder(act), act, odo_nis=1e9, radial_time=0.0)  # the drift test alone, not the NIS's
     _roll(act, est, 150, B=8)
-    assert est.odo_on.mean() > 0.95  # 5 s of readings, then a walk far above the white part
-    walk, white = est.drift()
-    assert np.median(white) < 1e-3 * np.median(est.meas_var)  # exact readings: no white noise
+    assert est.target.odo_on.mean() > 0.95  # 5 s of readings, then a walk far above the white part
+    walk, white = est.target.drift()
+    assert np.median(white) < 1e-3 * np.median(est.target.meas_var)  # exact readings: no white noise
     noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.03})
     quiet = Estimator(Recorder(noisy), noisy, odo_nis=1e9)
     _roll(noisy, quiet, 300, B=8)
-    assert not quiet.odo_on.any()
+    assert not quiet.target.odo_on.any()
     # the running means measure the readings' σ without the prior that meas_var forgets slowly
-    np.testing.assert_allclose(np.sqrt(np.median(quiet.drift()[1], axis=0)), [0.03, 0.02], rtol=0.25)
+    np.testing.assert_allclose(np.sqrt(np.median(quiet.target.drift()[1], axis=0)), [0.03, 0.02], rtol=0.25)
     # the gaps: a walk dominates under actuation noise, never under sensor noise
     for e, most in ((est, True), (quiet, False)):
-        gw = _random_walk(e.psi_walk, e.params.drift_margin)
-        share = _dominant(gw, np.maximum(e.psi_var - gw / 3, 0), e.params).mean()
+        gw = random_walk(e.gaps.psi_walk, e.params.drift_margin)
+        share = dominant(gw, np.maximum(e.gaps.psi_var - gw / 3, 0), e.params.drift_ratio, e.params.sigma_min).mean()
         assert share > 0.5 if most else share == 0.0
 
 
@@ -283,7 +284,7 @@ def test_bad_input_names_the_value():
 
 
 def test_load_controller_applies_the_estimator_of_config_json(tmp_path):
-    from enclosing_env.policies.safety_filter import SafetyFilter
+    from enclosing_env.policies.onboard import SafetyFilter
     from enclosing_env.training.sb3 import load_controller
 
     src = MODELS / "ppo_world"
@@ -316,9 +317,9 @@ def test_the_gap_noise_is_measured_and_the_gaps_are_smoothed_accordingly():
     rec.inner = ppo
     est = Estimator(rec, noisy)
     _, truth, raw = _roll(noisy, est, 400, B=8)
-    on = est.psi_count >= 50
+    on = est.gaps.psi_count >= 50
     assert on.mean() > 0.3  # robots whose neighbours kept their order for 5 s
-    np.testing.assert_allclose(np.sqrt(np.median(est.psi_var[on])), 0.1, rtol=0.3)  # σ̂ from second differences
+    np.testing.assert_allclose(np.sqrt(np.median(est.gaps.psi_var[on])), 0.1, rtol=0.3)  # σ̂ from second differences
     lay = layout_for(noisy)
     seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
     rows = on.reshape(raw[0].shape[:-1])  # robots whose gaps were tracked through the last 5 s
@@ -331,7 +332,7 @@ def test_the_gap_noise_is_measured_and_the_gaps_are_smoothed_accordingly():
     rec_i.inner = ppo
     ideal = Estimator(rec_i, exact)
     _roll(exact, ideal, 200, B=8)
-    assert np.sqrt(np.median(ideal.psi_var)) < 0.01
+    assert np.sqrt(np.median(ideal.gaps.psi_var)) < 0.01
 
 
 def test_a_manoeuvring_target_raises_the_allowed_acceleration():
@@ -340,7 +341,7 @@ def test_a_manoeuvring_target_raises_the_allowed_acceleration():
     _roll(walk, est, 200)
     still = Estimator(Recorder(CFG), CFG, sigma_d=0.01, sigma_alpha=0.01)
     _roll(CFG, still, 200)
-    assert np.median(est.nis) > 10 * max(np.median(still.nis), 1e-3)
+    assert np.median(est.target.nis) > 10 * max(np.median(still.target.nis), 1e-3)
 
 
 def test_the_phase_lead_shows_the_range_a_fraction_of_a_period_ahead_while_sped_up():
@@ -377,7 +378,7 @@ def test_the_phase_lead_shows_the_range_a_fraction_of_a_period_ahead_while_sped_
         np.testing.assert_array_equal(seen_ahead[:, same], seen[:, same])
         np.testing.assert_allclose(seen_ahead[:, lay["y_e_norm"]:lay["y_e_norm"] + len(RL_FIELDS)],
                                    rl_features(seen_ahead[:, :10], cfg.R), atol=1e-6)
-        target_before, applied = sim.target_position.copy(), plain.applied.copy()  # saturated, as the robots
+        target_before, applied = sim.target_position.copy(), plain.odometry.applied.copy()  # saturated, as the robots
         obs = sim.step(cmd.reshape(np.shape(obs)[:-1] + (2,))).obs
     # once the target's velocity is known
     shifts, rates, on = np.array(shifts[60:]), np.array(rates[60:]), np.array(on[60:])
@@ -499,7 +500,7 @@ def test_under_actuation_delay_the_dead_reckoning_moves_by_the_applied_command(d
 
 
 def _filtered_estimator():
-    from enclosing_env.policies.safety_filter import SafetyFilter
+    from enclosing_env.policies.onboard import SafetyFilter
 
     flt = SafetyFilter(make_policy("hybrid", CFG), CFG)
     est = Estimator(flt, flt.config)
@@ -514,10 +515,10 @@ def _filtered_estimator():
 def test_reset_takes_nothing_or_a_boolean_mask_and_refuses_an_index(bad):
     # reset(100) would restart robot row 100, not start 100 episodes: refused, the state untouched
     est, flt = _filtered_estimator()
-    before = [a.copy() for a in (est.x, est.pose, est.tracked, flt.pose, flt.queue, flt.steps)]
+    before = [a.copy() for a in (est.target.x, est.odometry.pose, est.target.tracked, flt.odometry.pose, flt.odometry.queue, flt.steps)]
     with pytest.raises(ValueError, match=r"Estimator\.reset\(rows=" + __import__("re").escape(repr(bad))):
         est.reset(bad)
-    for a, b in zip(before, (est.x, est.pose, est.tracked, flt.pose, flt.queue, flt.steps)):
+    for a, b in zip(before, (est.target.x, est.odometry.pose, est.target.tracked, flt.odometry.pose, flt.odometry.queue, flt.steps)):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="the mask has 3 entries, the state 10 robots"):
         est.reset(np.array([True, False, True]))
@@ -528,10 +529,10 @@ def test_reset_takes_nothing_or_a_boolean_mask_and_refuses_an_index(bad):
 def test_reset_with_a_mask_restarts_those_robots_and_passes_the_mask_on():
     est, flt = _filtered_estimator()
     first = np.arange(10) < 5  # the robots of the batch's first episode
-    x = est.x.copy()
+    x = est.target.x.copy()
     est.reset(first)
-    assert not est.tracked[first].any() and est.tracked[~first].all()
-    np.testing.assert_array_equal(est.x[~first], x[~first])
+    assert not est.target.tracked[first].any() and est.target.tracked[~first].all()
+    np.testing.assert_array_equal(est.target.x[~first], x[~first])
     assert (flt.steps[first] == 0).all() and (flt.steps[~first] == 5).all()
     est.reset()
     assert est._n is None and flt._m is None

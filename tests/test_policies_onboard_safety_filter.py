@@ -10,7 +10,7 @@ from enclosing_env.core.dynamics import unicycle_step
 from enclosing_env.core.observation import layout_for
 from enclosing_env.evaluation import evaluate, summarize
 from enclosing_env.policies.registry import make_policy
-from enclosing_env.policies.safety_filter import SafetyFilter, filter_config
+from enclosing_env.policies.onboard import SafetyFilter, filter_config
 
 
 class Constant:
@@ -323,7 +323,7 @@ def test_only_a_robot_inside_a_neighbour_gap_is_remembered():
 
 
 def test_reset_forgets_and_an_estimator_passes_its_reset_on():
-    from enclosing_env.policies.estimator import Estimator
+    from enclosing_env.policies.onboard import Estimator
 
     inner = Switch(3.0, 0.0, layout_for(CFG).dim)
     flt = SafetyFilter(inner, CFG)
@@ -401,12 +401,17 @@ def test_behind_a_lagging_estimate_a_robot_driving_past_the_target_stays_out_of_
     # 0.31 m. Here an estimate held 0.15 m off, a robot driving straight to pass 0.2 m from the
     # target: checked on the estimate alone it enters Z0 (physics resolution), on the reading too it
     # does not
-    from enclosing_env.policies.estimator import Estimator
+    from enclosing_env.policies.onboard import Estimator, TargetFilter
+
+    class LaggingTarget(TargetFilter):
+        def update(self, pose, fresh, d, alpha):
+            super().update(pose, fresh, d, alpha)
+            self.x[0, 1] = -0.35  # robot 0's odometry frame: the target is at (2, -0.2); estimated 0.15 m off
 
     class Lagging(Estimator):
-        def _update(self, fresh, d, alpha):
-            super()._update(fresh, d, alpha)
-            self.x[0, 1] = -0.35  # robot 0's odometry frame: the target is at (2, -0.2); estimated 0.15 m off
+        def __init__(self, inner, config):
+            super().__init__(inner, config)
+            self.target = LaggingTarget(self.params, config.dt)
 
     class Straight:
         def act(self, obs):
