@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from enclosing_env.core.config import PAPER_INITIAL_STATE, EnclosingConfig
+from enclosing_env.core.config import PAPER_INITIAL_STATE, EnclosingConfig, action_box
 
 
 def test_defaults_match_issue():
@@ -129,3 +129,9 @@ def test_a_physics_trace_too_large_for_memory_is_refused(field, overrides):
     sim.step(np.zeros((1, 2, 2)))
     # the default physics step stays within the bound up to dt = MAX_SUBSTEPS · 0.01
     assert EnclosingConfig(dt=MAX_SUBSTEPS * 0.01, max_time=MAX_SUBSTEPS * 0.01).substeps == MAX_SUBSTEPS
+
+
+def test_action_box_is_the_action_scale_or_the_saturation():
+    assert action_box(EnclosingConfig(v_max=2.0, omega_max=4.0)) == (2.0, 4.0)
+    box = action_box(EnclosingConfig(action_mode="normalized", action_scale=(1.5, 3.0)))
+    assert box == (1.5, 3.0) and all(type(x) is float for x in box)

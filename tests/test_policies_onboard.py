@@ -7,6 +7,7 @@ bit-exact)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +18,6 @@ from enclosing_env.policies.onboard import Estimator, SafetyFilter
 from enclosing_env.policies.registry import make_policy
 
 DATA = Path(__file__).parent / "data" / "onboard_actions.npz"
-#: The world of the recorded rollout (4 episodes of 3 s, seed 11, n = 5).
-WORLD = dict(n_agents=5, R=3.0, dt=0.1, max_time=3.0, obs_extras=("nearest", "neighbours", "age", "rates"),
-             actuator_noise={"delay": 1, "v": 0.1, "omega": 0.1},
-             sensor_noise={"d": 0.03, "alpha": 0.03, "psi": 0.03, "dropout": 0.1},
-             target_motion={"kind": "random_walk", "speed": 0.3})
 
 
 def _components(cfg: EnclosingConfig) -> dict[str, object]:
@@ -36,8 +32,27 @@ def _components(cfg: EnclosingConfig) -> dict[str, object]:
 def test_the_onboard_components_answer_the_recorded_observations_as_recorded(name: str) -> None:
     data = np.load(DATA)
     obs = data["obs"]  # (T, B, n, dim): 30 instants × 20 robots
-    pol = _components(EnclosingConfig(**WORLD))[name]
+    world = json.loads(str(data["world"]))  # the world of the recording (tests/data/make_onboard_actions.py)
+    assert world["actuator_noise"]["delay"] == 1 and world["target_motion"]["kind"] == "random_walk"
+    pol = _components(EnclosingConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in world.items()}))[name]
     pol.reset()
     got = np.stack([pol.act(o) for o in obs])
     assert np.abs(got).max() > 0.1  # the recorded case acts (not a pin of zeros)
     np.testing.assert_allclose(got, data[name], rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("old, names", [("estimator", ["Estimator", "EstimatorParams"]),
+                                        ("safety_filter", ["SafetyFilter", "filter_config", "FILTER_DEFAULTS"])])
+def test_the_old_module_paths_still_import_with_a_deprecation_warning(old, names):
+    import importlib
+    import warnings
+
+    from enclosing_env.policies import onboard
+
+    with warnings.catch_warnings():  # the first import (if this is it) warns too
+        warnings.simplefilter("ignore", DeprecationWarning)
+        module = importlib.import_module(f"enclosing_env.policies.{old}")
+    with pytest.warns(DeprecationWarning, match=f"policies.{old} is deprecated"):
+        importlib.reload(module)
+    for name in names:
+        assert getattr(module, name) is getattr(onboard, name)

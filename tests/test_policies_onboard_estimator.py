@@ -515,10 +515,14 @@ def _filtered_estimator():
 def test_reset_takes_nothing_or_a_boolean_mask_and_refuses_an_index(bad):
     # reset(100) would restart robot row 100, not start 100 episodes: refused, the state untouched
     est, flt = _filtered_estimator()
-    before = [a.copy() for a in (est.target.x, est.odometry.pose, est.target.tracked, flt.odometry.pose, flt.odometry.queue, flt.steps)]
+
+    def state():
+        return (est.target.x, est.odometry.pose, est.target.tracked, flt.odometry.pose, flt.odometry.queue, flt.steps)
+
+    before = [a.copy() for a in state()]
     with pytest.raises(ValueError, match=r"Estimator\.reset\(rows=" + __import__("re").escape(repr(bad))):
         est.reset(bad)
-    for a, b in zip(before, (est.target.x, est.odometry.pose, est.target.tracked, flt.odometry.pose, flt.odometry.queue, flt.steps)):
+    for a, b in zip(before, state()):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="the mask has 3 entries, the state 10 robots"):
         est.reset(np.array([True, False, True]))

@@ -9,8 +9,8 @@ from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.dynamics import unicycle_step
 from enclosing_env.core.observation import layout_for
 from enclosing_env.evaluation import evaluate, summarize
-from enclosing_env.policies.registry import make_policy
 from enclosing_env.policies.onboard import SafetyFilter, filter_config
+from enclosing_env.policies.registry import make_policy
 
 
 class Constant:
