@@ -33,13 +33,13 @@ def _record(cls: type, spec: Any, what: str) -> Any:
 class EstimatorParams:
     """The estimator's parameters (``Estimator``, ``TargetFilter``, ``GapFilter``)."""
 
-    #: assumed σ of the range reading (m), the measured noise's prior and cap; val. sweep 0.05/0.1 (0.1 kept)
+    #: assumed σ of the range reading (m), the measured noise's prior and cap; val.: 0.05 (prototype), 0.1 kept
     sigma_d: float = 0.1
     #: assumed σ of the bearing reading (rad), likewise; chosen with sigma_d (σ_d = σ_α in the sweep)
     sigma_alpha: float = 0.1
     #: target acceleration density at rest (m²/s³); val. sweep 1e-2…1e-8: 1e-8 holds σ = 0.1 (97 %)
     accel: float = 1e-8
-    #: its largest value for a manoeuvring target (= accel: fixed); val.: NIS-raised q recovers the random walk
+    #: its largest value for a manoeuvring target (= accel: fixed); a bound on the NIS-raised q (not swept)
     accel_max: float = 1.0
     #: accel × (NIS̄/2)^power; val. powers 4/8/16: 8 and 16 cost σ = 0.1 (97 → 83 %), 4 kept
     accel_power: float = 4.0
@@ -49,17 +49,17 @@ class EstimatorParams:
     psi_gain: float = 0.3
     #: the neighbours' rate gain at psi_gain, in [0, 1]; val. pairs (0.3, 0.05)/(0.1, 0.01)/(0.05, 0.002)
     psi_rate_gain: float = 0.05
-    #: the ψ gain is (ref/σ̂)², σ̂ the gaps' measured noise (rad), 0: fixed; val.: σ = 0.1 60 → 97 % with it
+    #: the ψ gain is (ref/σ̂)², σ̂ the gaps' measured noise (rad), 0: fixed; val.: σ = 0.1 0 → 60 % with it
     psi_noise_ref: float = 0.0164
     #: the smallest ψ gain; chosen with psi_noise_ref on the same validation rows
     psi_gain_min: float = 0.01
     #: averaging time of σ̂² (s); set to match meas_noise_time (not swept)
     psi_noise_time: float = 5.0
-    #: a gap reading this far (rad) from the estimate restarts it; val.: a neighbour change, n = 5
+    #: a gap reading this far (rad) from the estimate restarts it; set by hand (too large at n = 30: below)
     psi_jump: float = 0.5
     #: … or this fraction of the gap, if smaller; val. n = 30 (gaps 0.21 rad): 100 %, pairs 30 → 10 %
     psi_jump_frac: float = 0.4
-    #: show the world in the target's frame; val.: needed for any moving target (0 % without)
+    #: show the world in the target's frame (docs/world_models.md); a design choice, not swept off
     compensate: bool = True
     #: averaging time (s) of the readings' measured noise, 0: assume sigma_*; val. actuators 0 → 60 %
     meas_noise_time: float = 5.0

@@ -118,7 +118,14 @@ def _inside_gap(f: dict[str, np.ndarray], ahead: np.ndarray) -> np.ndarray:
 class SafetyFilter:
     """``inner`` (reading ``inner_config``'s observations) followed by the barriers of the module
     docstring. ``self.config`` is the configuration to evaluate it in (``inner_config`` plus the
-    ``"nearest"`` group); ``act(obs)`` takes observations of that layout."""
+    ``"nearest"`` group); ``act(obs)`` takes observations of that layout.
+
+    Args:
+        inner: the controller, with ``act(obs)``.
+        inner_config: the configuration of its observations and of the robot's own actuator.
+        params: a ``SafetyFilterParams``, or its fields as keywords (not both); ``params()`` gives
+            them back by name, the actuator's resolved.
+    """
 
     required_extras: tuple[str, ...] = ("nearest",)
     #: ``act`` takes the robot's own target readings besides the observation (an ``Estimator``
