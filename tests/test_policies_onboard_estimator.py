@@ -3,85 +3,32 @@
 import copy
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from onboard_checks import CFG, MODELS, Recorder, roll
 
-from enclosing_env.core.config import EnclosingConfig
 from enclosing_env.core.observation import RL_FIELDS, layout_for, rl_features
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.evaluation import evaluate
 from enclosing_env.policies.onboard import Estimator, EstimatorParams
-from enclosing_env.policies.onboard._stats import dominant, random_walk, walk_gain
 from enclosing_env.policies.registry import make_policy
 
 pytestmark = pytest.mark.filterwarnings("ignore::enclosing_env.policies.hybrid.GainBoundWarning")
 
-MODELS = Path(__file__).resolve().parents[1] / "baselines" / "models"
-CFG = EnclosingConfig(dt=0.1, obs_mode="rl", obs_extras=("rates", "age"), init="in_range", max_time=30.0)
-
-
-class Recorder:
-    """A reference law (the hybrid law by default), keeping what it was shown."""
-
-    def __init__(self, config, name="hybrid"):
-        self.inner = make_policy(name, config)
-        self.seen = []
-
-    def act(self, obs):
-        self.seen.append(np.array(obs, np.float64))
-        return self.inner.act(obs)
-
-
-def _roll(config, est, steps, B=4, seed=3):
-    sim = BatchSim(config, B, split="validation")
-    obs = sim.reset(seed=seed)
-    est.reset()
-    truth, raw = [], []
-    for _ in range(steps):
-        raw.append(np.array(obs, np.float64))
-        truth.append(sim.measurements)
-        obs = sim.step(est.act(obs)).obs
-    return sim, truth, raw
 
 
 @pytest.mark.parametrize("compensate, atol", [(False, 2e-5), (True, 2e-4)])
 def test_exact_readings_pass_through_to_float32_precision(compensate, atol):
     rec = Recorder(CFG)
     est = Estimator(rec, CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=compensate, radial_time=0.0)  # readings only
-    _, _, raw = _roll(CFG, est, 60)
+    _, _, raw = roll(CFG, est, 60)
     lay = layout_for(CFG)
     keep = [i for i, f in enumerate(lay.fields) if f not in ("d_target_rate", "alpha_target_rate")]
     for shown, o in zip(rec.seen, raw):
         # a static target seen exactly: the filter's d, α are the readings (float32 rounding); with
         # compensation the velocity that rounding suggests (~1e-5 m/s) turns the bearings by ~v̂/v
         np.testing.assert_allclose(shown.reshape(o.shape)[..., keep], o[..., keep], atol=atol)
-
-
-def test_noisy_range_and_bearing_are_filtered():
-    cfg = CFG.replace(sensor_noise={"d": 0.05, "alpha": 0.05, "psi": 0.0})
-    rec = Recorder(cfg)
-    est = Estimator(rec, cfg, sigma_d=0.05, sigma_alpha=0.05, accel=1e-4, psi_gain=1.0, psi_noise_ref=0.0,
-                    radial_time=0.0)  # the filter's estimate alone
-    _, truth, raw = _roll(cfg, est, 250, B=8)
-    lay = layout_for(cfg)
-    seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
-    err_f = np.concatenate([(seen[k][..., lay["d_target"]] - truth[k].d).ravel() for k in range(150, 250)])
-    err_r = np.concatenate([(raw[k][..., lay["d_target"]] - truth[k].d).ravel() for k in range(150, 250)])
-    assert 0.04 < err_r.std() < 0.06
-    assert err_f.std() < 0.4 * err_r.std()
-    a_f = np.concatenate([np.angle(np.exp(1j * (seen[k][..., lay["alpha_target"]] - truth[k].alpha))).ravel()
-                          for k in range(150, 250)])
-    assert a_f.std() < 0.4 * 0.05
-
-
-def test_a_constant_target_velocity_is_estimated():
-    cfg = CFG.replace(target_motion={"kind": "constant", "speed": 0.3})
-    est = Estimator(Recorder(cfg), cfg)
-    _roll(cfg, est, 200)
-    speed = np.hypot(*est.target_velocity().T)  # in each robot's odometry frame: the speed is frame-free
-    np.testing.assert_allclose(speed, 0.3, atol=0.01)
 
 
 def test_compensation_makes_a_constant_target_look_static():
@@ -160,85 +107,6 @@ def test_the_speed_up_needs_a_moving_target_the_circle_and_room():
     assert not bare._boost(on, np.zeros((5, layout_for(CFG).dim)), d_hat, vt).any()  # no nearest reading
 
 
-def test_the_readings_noise_is_measured_from_second_differences():
-    noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.0})
-    est = Estimator(Recorder(noisy), noisy)
-    _roll(noisy, est, 300, B=8)
-    np.testing.assert_allclose(np.sqrt(np.median(est.target.meas_var, axis=0)), [0.03, 0.02], rtol=0.25)
-    exact = Estimator(Recorder(CFG), CFG)
-    _roll(CFG, exact, 300, B=8)
-    # exact readings: the prior (sigma_d, sigma_alpha = 0.1) has decayed to almost nothing
-    assert np.sqrt(np.median(exact.target.meas_var, axis=0)).max() < 0.01
-
-
-@pytest.mark.parametrize("world, detected", [({"actuator_noise": {"v": 0.1, "omega": 0.1}}, True),
-                                             ({}, False),
-                                             ({"sensor_noise": {"d": 0.03, "alpha": 0.03, "psi": 0.03}}, False)])
-def test_actuation_noise_is_detected_only_where_there_is_some(world, detected):
-    cfg = CFG.replace(**world)
-    est = Estimator(Recorder(cfg), cfg)
-    _roll(cfg, est, 300, B=8)
-    if detected:
-        assert est.target.odo_on.mean() > 0.5
-    else:
-        assert not est.target.odo_on.any()
-
-
-def test_a_random_walk_is_told_from_white_noise_by_the_steps_lag_one_product():
-    g = np.random.default_rng(0)
-    q, r, T = 0.5, 2.0, 200_000
-
-    def stats(z):
-        e = np.diff(z)
-        e = e - e.mean()
-        return np.array([np.mean(e ** 2), np.mean(e[1:] * e[:-1])])
-
-    white = stats(np.sqrt(r) * g.standard_normal(T))            # C0 = 2r, C1 = −r
-    walk = stats(np.cumsum(np.sqrt(q) * g.standard_normal(T)))  # C0 = q, C1 = 0
-    both = stats(np.cumsum(np.sqrt(q) * g.standard_normal(T)) + np.sqrt(r) * g.standard_normal(T))
-    np.testing.assert_allclose(white, [2 * r, -r], rtol=0.02)
-    np.testing.assert_allclose(walk, [q, 0.0], atol=0.02)
-    assert random_walk(white, 0.0) < 0.05 * r
-    np.testing.assert_allclose(random_walk(walk, 0.0), q, rtol=0.03)
-    np.testing.assert_allclose(random_walk(both, 0.0), q, rtol=0.1)
-    # the margin removes margin × the white variance: nothing is left of white noise's scatter
-    assert random_walk(np.array([2 * r * 1.1, -r]), 0.6) == 0.0
-    np.testing.assert_allclose(random_walk(np.array([4.0 + 2 * 0.5, -0.5]), 0.6), 4.0 - 0.6 * 0.5)
-
-
-def test_the_walk_gain_is_the_steady_state_kalman_gain():
-    q, r = np.array([0.0, 1e-4, 1.0, 100.0, 1.0]), np.array([1.0, 1.0, 1.0, 1.0, 0.0])
-    rho = q / np.maximum(r, 1e-300)
-    expected = np.where(r > 0, (np.sqrt(rho ** 2 + 4 * rho) - rho) / 2, 1.0)
-    np.testing.assert_allclose(walk_gain(q, r), expected, rtol=1e-9)
-    # it is the fixed point of P⁻ = P⁺ + q, K = P⁻/(P⁻ + r), P⁺ = (1 − K)P⁻
-    P = 1.0
-    for _ in range(2000):
-        K = (P + 1.0) / (P + 1.0 + 1.0)
-        P = (1 - K) * (P + 1.0)
-    np.testing.assert_allclose(walk_gain(np.array(1.0), np.array(1.0)), K, rtol=1e-9)
-
-
-def test_drift_of_the_dead_reckoning_is_detected_within_seconds_and_not_under_sensor_noise():
-    act = CFG.replace(actuator_noise={"v": 0.1, "omega": 0.1})
-    est = Estimator(Recorder(act), act, odo_nis=1e9, radial_time=0.0)  # the drift test alone, not the NIS's
-    _roll(act, est, 150, B=8)
-    assert est.target.odo_on.mean() > 0.95  # 5 s of readings, then a walk far above the white part
-    walk, white = est.target.drift()
-    assert np.median(white) < 1e-3 * np.median(est.target.meas_var)  # exact readings: no white noise
-    noisy = CFG.replace(sensor_noise={"d": 0.03, "alpha": 0.02, "psi": 0.03})
-    quiet = Estimator(Recorder(noisy), noisy, odo_nis=1e9)
-    _roll(noisy, quiet, 300, B=8)
-    assert not quiet.target.odo_on.any()
-    # the running means measure the readings' σ without the prior that meas_var forgets slowly
-    np.testing.assert_allclose(np.sqrt(np.median(quiet.target.drift()[1], axis=0)), [0.03, 0.02], rtol=0.25)
-    # the gaps: a walk dominates under actuation noise, never under sensor noise
-    for e, most in ((est, True), (quiet, False)):
-        gw = random_walk(e.gaps.psi_walk, e.params.drift_margin)
-        share = dominant(gw, np.maximum(e.gaps.psi_var - gw / 3, 0), e.params.drift_ratio, e.params.sigma_min).mean()
-        assert share > 0.5 if most else share == 0.0
-
-
 def test_reset_restarts_and_evaluate_resets_every_batch():
     class Counting(Estimator):
         resets = 0
@@ -303,45 +171,6 @@ def test_load_controller_applies_the_estimator_of_config_json(tmp_path):
     (run / "config.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="estimator"):
         load_controller(run)
-
-
-def test_the_gap_noise_is_measured_and_the_gaps_are_smoothed_accordingly():
-    pytest.importorskip("stable_baselines3")
-    from enclosing_env.training.sb3 import SB3Policy
-
-    # the committed learned law (continuous feedback; the hybrid law's switching keeps its robots
-    # re-ordering for longer than this episode)
-    ppo = SB3Policy.load(MODELS / "ppo_world")
-    noisy = ppo.train_config.replace(init="in_range", max_time=45.0, sensor_noise={"psi": 0.1})
-    rec = Recorder(noisy)
-    rec.inner = ppo
-    est = Estimator(rec, noisy)
-    _, truth, raw = _roll(noisy, est, 400, B=8)
-    on = est.gaps.psi_count >= 50
-    assert on.mean() > 0.3  # robots whose neighbours kept their order for 5 s
-    np.testing.assert_allclose(np.sqrt(np.median(est.gaps.psi_var[on])), 0.1, rtol=0.3)  # σ̂ from second differences
-    lay = layout_for(noisy)
-    seen = [s_.reshape(r.shape) for s_, r in zip(rec.seen, raw)]
-    rows = on.reshape(raw[0].shape[:-1])  # robots whose gaps were tracked through the last 5 s
-    err_f = np.concatenate([(seen[k][..., lay["psi_minus"]] - truth[k].sep.psi_minus)[rows] for k in range(350, 400)])
-    err_r = np.concatenate([(raw[k][..., lay["psi_minus"]] - truth[k].sep.psi_minus)[rows] for k in range(350, 400)])
-    assert err_f.std() < 0.5 * err_r.std()
-    # exact gaps: the measured noise stays near zero once formed, so the gain stays at its largest
-    exact = noisy.replace(sensor_noise={})
-    rec_i = Recorder(exact)
-    rec_i.inner = ppo
-    ideal = Estimator(rec_i, exact)
-    _roll(exact, ideal, 200, B=8)
-    assert np.sqrt(np.median(ideal.gaps.psi_var)) < 0.01
-
-
-def test_a_manoeuvring_target_raises_the_allowed_acceleration():
-    walk = CFG.replace(target_motion={"kind": "random_walk", "speed": 0.3, "heading_noise": 1.0})
-    est = Estimator(Recorder(walk), walk, sigma_d=0.01, sigma_alpha=0.01)
-    _roll(walk, est, 200)
-    still = Estimator(Recorder(CFG), CFG, sigma_d=0.01, sigma_alpha=0.01)
-    _roll(CFG, still, 200)
-    assert np.median(est.target.nis) > 10 * max(np.median(still.target.nis), 1e-3)
 
 
 def test_the_phase_lead_shows_the_range_a_fraction_of_a_period_ahead_while_sped_up():
@@ -481,22 +310,6 @@ def test_the_inner_filter_is_given_the_raw_reading_in_the_frame_it_is_shown(worl
         stale += int((~fresh).sum())
     assert (turned > 0) == (world == "constant")  # a moving target turns the bearings to the virtual heading
     assert (stale > 0) == (world == "dropout")
-
-
-@pytest.mark.parametrize("delay", [1, 2])
-def test_under_actuation_delay_the_dead_reckoning_moves_by_the_applied_command(delay):
-    # the world applies each command `delay` periods after it was issued: dead-reckoned by the
-    # command just issued (as before), exact readings of a static target no longer pass through
-    cfg = CFG.replace(actuator_noise={"delay": delay}, max_time=10.0)
-    shown = {}
-    for told in (True, False):
-        rec = Recorder(cfg)
-        est = Estimator(rec, cfg if told else CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=False, radial_time=0.0)
-        _, _, raw = _roll(cfg, est, 40)
-        lay = layout_for(cfg)
-        keep = [lay["d_target"], lay["alpha_target"]]
-        shown[told] = max(np.abs(s.reshape(o.shape)[..., keep] - o[..., keep]).max() for s, o in zip(rec.seen, raw))
-    assert shown[True] < 2e-5 < 1e-2 < shown[False], shown
 
 
 def _filtered_estimator():

@@ -2,8 +2,10 @@
 
 import numpy as np
 import pytest
+from onboard_checks import CFG, Recorder, roll
 
 from enclosing_env.core.config import EnclosingConfig
+from enclosing_env.core.observation import layout_for
 from enclosing_env.core.sim import BatchSim
 from enclosing_env.policies.onboard import Estimator, Odometry, SafetyFilter
 from enclosing_env.policies.registry import make_policy
@@ -41,3 +43,19 @@ def test_the_estimator_and_its_filter_share_one_dead_reckoning():
     assert np.abs(est.odometry.pose).max() > 0.1
     np.testing.assert_array_equal(est.odometry.pose, flt.odometry.pose)
     np.testing.assert_array_equal(est.odometry.queue, flt.odometry.queue)
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_under_actuation_delay_the_dead_reckoning_moves_by_the_applied_command(delay):
+    # the world applies each command `delay` periods after it was issued: dead-reckoned by the
+    # command just issued (as before), exact readings of a static target no longer pass through
+    cfg = CFG.replace(actuator_noise={"delay": delay}, max_time=10.0)
+    shown = {}
+    for told in (True, False):
+        rec = Recorder(cfg)
+        est = Estimator(rec, cfg if told else CFG, psi_gain=1.0, psi_noise_ref=0.0, compensate=False, radial_time=0.0)
+        _, _, raw = roll(cfg, est, 40)
+        lay = layout_for(cfg)
+        keep = [lay["d_target"], lay["alpha_target"]]
+        shown[told] = max(np.abs(s.reshape(o.shape)[..., keep] - o[..., keep]).max() for s, o in zip(rec.seen, raw))
+    assert shown[True] < 2e-5 < 1e-2 < shown[False], shown
