@@ -47,9 +47,16 @@ nav:
       - Observation, action, reward: observation.md
       - Metrics: metrics.md
       - Command line: cli.md
+      - Adapters: adapters.md
       - Architecture: architecture.md
-  - Results:
+  - Benchmark:
+      - The protocol: protocol.md
       - Leaderboard: leaderboard/leaderboard.md
+      - Validation runs: leaderboard/validation.md
+      - Test runs: leaderboard/test_runs.md
+  - Results:
+      - Results: results.md
+      - Learned controllers (narrative): rl/learned.md
       - Robustness: robustness/robustness.md
       - Robustness headline: robustness/headline.md
       - Parameter study: study/study.md
@@ -59,4 +66,6 @@ nav:
       - Configuration: api/config.md
       - World models: api/models.md
       - Controllers: api/policies.md
-      # - Protocol: api/protocol.md   # (enclosing_env.protocol, to come)
+      - Protocol: api/protocol.md
+  - Log:
+      - 2026-12-24 onboard tuning: log/2026-12-24-onboard-tuning.md

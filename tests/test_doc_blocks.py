@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = sorted((ROOT / "docs").rglob("*.md"))
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
 RUN_PYTHON = {"python", "py"}
 RUN_SHELL = {"bash", "sh", "shell", "console"}
@@ -83,7 +83,9 @@ def code_blocks(path: Path) -> list[Block]:
 def _shell_prelude() -> str:
     skipped = "".join(f'{name}() {{ echo "(not run: {name} $*)"; }}\n' for name in SKIPPED)
     return (f"set -euo pipefail\n"
-            f'python() {{ "{sys.executable}" "$@"; }}\n'
+            # the test command itself (README's) is the suite this test is part of: not run again
+            f'python() {{ if [ "${{1:-}} ${{2:-}}" = "-m pytest" ]; then echo "(not run: python $*)"; '
+            f'else "{sys.executable}" "$@"; fi; }}\n'
             f'function enclosing-env {{ "{sys.executable}" -m enclosing_env "$@"; }}\n'
             f"{skipped}")
 
@@ -127,6 +129,7 @@ def _docs_state() -> dict[str, int]:
 @pytest.mark.parametrize("path", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_block_of_the_docs_runs(path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "baselines").symlink_to(ROOT / "baselines")  # snippets read the committed models
     before = _docs_state()
     check_page(path, tmp_path)
     assert not (tmp_path / "docs").exists(), f"{path.name}: a block wrote into docs/"

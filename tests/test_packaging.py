@@ -23,7 +23,7 @@ import enclosing_env
 tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
-EXTRAS = {"rl", "dev", "bench", "rllib", "torchrl", "benchmarl"}
+EXTRAS = {"rl", "dev", "bench", "rllib", "torchrl", "benchmarl", "docs"}
 
 
 def _goldens() -> dict:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from . import _options as opt
+from ._budget import budget
 
 HELP = "bench: the EnclosingBench protocol (tasks, one entry's results file, the leaderboard)"
 
@@ -107,6 +108,9 @@ def run(args: argparse.Namespace) -> int:
     names = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
     protocol.tasks(args.split, names)  # a bad task name fails before anything runs
     episodes = QUICK_EPISODES if args.quick else args.episodes
+    if budget() == "tiny":  # a token run (tests of the docs): one task, two episodes, two rows
+        names = names or [protocol.tasks(args.split)[0].name]
+        episodes = min(episodes or 2, 2)
     log = None if args.quiet else (lambda s: print(s, flush=True))
     if args.leaderboard:
         return _leaderboard(args, names, episodes, log)
@@ -152,7 +156,7 @@ def _leaderboard(args: argparse.Namespace, names: list[str] | None, episodes: in
     res_dir.mkdir(exist_ok=True)
     files = []
     t0 = time.perf_counter()
-    for entry, wrap, params in leaderboard.rows():
+    for entry, wrap, params in leaderboard.rows()[:2] if budget() == "tiny" else leaderboard.rows():
         t1 = time.perf_counter()
         cmd = ["bench", entry, "--split", args.split, "--wrap", wrap]
         if params:
