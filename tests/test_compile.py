@@ -53,6 +53,35 @@ CONFIGS = [
 ]
 
 
+@pytest.mark.parametrize("config", CONFIGS, ids=lambda c: f"n{c.n_agents}-{c.obs_mode}-{c.init}")
+def test_the_fused_reset_is_the_staged_reset_bit_for_bit(config: EnclosingConfig) -> None:
+    P = core_step.make_plan(config)
+    assert P.fused
+    sim = BatchSim(config, 7)
+    sim.reset(seed=3)
+    state = dataclasses.replace(sim.world, steps=0)
+    starts = [state, dataclasses.replace(state, robots=np.where(np.arange(3) == 2, -0.0, state.robots))]
+    for start in starts:
+        fused = core_step._reset_fused(P, start)
+        staged = core_step._reset_staged(config, P, start)
+        _assert_same_bits(fused[1], staged[1])
+        _assert_same_bits(fused[0], staged[0])
+
+
+def test_an_ideal_world_first_run_compiles_the_fused_kernel_and_no_staged_one(tmp_path: Path) -> None:
+    """In a fresh cache, a reset and a step of the ideal world leave index files for the fused
+    kernel but none for the staged sensing, observation and team kernels."""
+    code = ("import numpy as np; from enclosing_env import BatchSim, EnclosingConfig\n"
+            "sim = BatchSim(EnclosingConfig(n_agents=3, max_time=0.2), 2); sim.reset(seed=0)\n"
+            "sim.step(np.zeros((2, 3, 2)))\n")
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=600)
+    names = {p.name.split("-")[0] for p in tmp_path.rglob("*.nbi")}
+    assert "step._fused_kernel" in names
+    assert not names & {"sensing._sense_kernel", "observation._obs_kernel", "metrics._team_kernel",
+                        "metrics._min_distance_kernel"}, names
+
+
 def test_a_world_model_run_compiles_one_specialisation_per_kernel(tmp_path: Path) -> None:
     """Views and broadcasts passed to a kernel (robots[..., :2], broadcast_to) compiled a second
     layout of five kernels; the callers pass contiguous arrays. Only ``_hold_kernel`` has two, one

@@ -207,6 +207,14 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
     state = SimState(robots, tgt, alive, present, fail_mask, fail_step, 0, root, episodes,
                      last_d=np.zeros((B, n)), bounds=bounds, queue=queue,
                      clip_count=np.zeros((B, n), dtype=np.int64), next_episode=int(episodes.max(initial=-1)) + 1)
+    if P.fused:
+        return _reset_fused(P, state)
+    return _reset_staged(config, P, state)
+
+
+def _reset_staged(config: EnclosingConfig, P: Plan, state: SimState) -> tuple[SimState, Instant]:
+    """The first instant, stage by stage (any world model)."""
+    robots, tgt, alive, present, B, n = state.robots, state.target, state.alive, state.present, *state.alive.shape
     m, members = _sense(config, P, robots, tgt, alive, present)
     goal = _goal_view(config, m, members, alive, tgt, robots, np.zeros((B, n)))
     team = _team(config, goal, alive, robots, min_pairwise_distance(robots[..., :2], present))
@@ -377,10 +385,11 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
     (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
     n = q0.shape[0]
     md = np.inf
-    for j in range(p["k"]):
+    kk = max(p["k"], 1)  # k = 0 holds the team (the reset): one instant, the start itself
+    for j in range(kk):
         pos = tr.pos[j, b]
         for i in range(n):
-            if j == p["k"] - 1:
+            if j == kk - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
             else:
                 x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
@@ -421,10 +430,15 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
     own_bounds = x.bounds.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
     tr = TraceRows(out.trace_pos, out.trace_in_d0, out.trace_in_z0, out.trace_md)
+    hold = p["k"] == 0  # the reset (``_reset_fused``): the team as it stands, measured as after a step
     for b in prange(B):
         q0, q, applied = x.robots[b], out.robots[b], out.applied[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
         for i in range(n):
+            if hold:
+                q[i, 0], q[i, 1], q[i, 2] = q0[i, 0], q0[i, 1], q0[i, 2]
+                applied[i, 0], applied[i, 1], out.clipped[b, i] = 0.0, 0.0, False
+                continue
             bound = x.bounds[pick(b, own_bounds), pick(i, own_bounds)]
             a = x.actions[b, i]
             v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
@@ -465,7 +479,7 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
 
 #: About how long compiling the kernels of a first ideal-world run, and of a first run with world
 #: models, takes on a two-core machine (s; `NUMBA_CACHE_DIR=$(mktemp -d) enclosing-env paper`).
-FIRST_COMPILE_S = {"ideal": 15.0, "models": 15.0}
+FIRST_COMPILE_S = {"ideal": 10.0, "models": 15.0}
 
 
 def first_kernels(config: EnclosingConfig) -> tuple[tuple[Any, ...], float]:
@@ -506,6 +520,22 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
     return state, StepResult.of(out.obs, out.reward, Components(out.components), clipped, truncated, tm, m,
                                 out.applied, np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+
+
+def _reset_fused(P: Plan, state: SimState) -> tuple[SimState, Instant]:
+    """The first instant of the ideal world by the fused kernel holding the team still (k = 0:
+    no arc; the trace is the start itself): the same bits as ``_reset_staged``, and a first run
+    compiles one kernel for reset and step instead of five."""
+    B, n = state.alive.shape
+    hold = P.params.copy()
+    hold["k"] = 0
+    bounds = P.bound3 if state.bounds is None else state.bounds
+    out = run_fused(P, FusedInputs(state.robots, np.zeros((B, n, 2)), bounds, state.last_d), hold)
+    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
+    spacing, e_y, e_theta, md = out.team_f
+    all_in, holds, holds_fine = out.team_b
+    tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
+    return dataclasses.replace(state, last_d=m.d), Instant(out.obs, m, m, tm, m)
 
 
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
