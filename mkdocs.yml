@@ -68,4 +68,5 @@ nav:
       - Controllers: api/policies.md
       - Protocol: api/protocol.md
   - Log:
+      - 2026-12-24 benchmark protocol: log/2026-12-24-benchmark-protocol.md
       - 2026-12-24 onboard tuning: log/2026-12-24-onboard-tuning.md
