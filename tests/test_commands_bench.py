@@ -68,12 +68,13 @@ def test_errors_are_one_line_and_write_nothing(argv, match, tmp_path, capsys):
     assert not out.exists()
 
 
-def test_workers_give_the_same_file(tmp_path):
-    base = ["bench", "splay", "--tasks", "ideal,noise", "--episodes", "3", "--quiet"]
+@pytest.mark.parametrize("entry", ["splay", "random"])  # random draws: its generator is seeded
+def test_workers_give_the_same_file(entry, tmp_path):
+    base = ["bench", entry, "--tasks", "ideal,noise", "--episodes", "3", "--quiet"]
     assert main([*base, "--out", str(tmp_path / "one")]) == 0
     assert main([*base, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
-    a = results.read(tmp_path / "one" / "splay.test.json")
-    b = results.read(tmp_path / "two" / "splay.test.json")
+    a = results.read(tmp_path / "one" / f"{entry}.test.json")
+    b = results.read(tmp_path / "two" / f"{entry}.test.json")
     a.pop("command"), b.pop("command")
     assert a == b
 

@@ -100,11 +100,14 @@ def composition_record(composition: Composition) -> list[dict[str, Any]]:
 
 @dataclass(frozen=True)
 class ScriptedRun:
-    """A registered controller or ``module:callable`` (``spec``) inside ``composition``."""
+    """A registered controller or ``module:callable`` (``spec``) inside ``composition``.
+    ``policy_seed``: the generator seed of a controller that draws (``random``), fixed so that
+    every run of an entry gives the same file. A scripted run has no training seed (``seed``)."""
 
     spec: str
     composition: Composition = ()
-    seed: int | None = None
+    policy_seed: int = 0
+    seed = None  # the training seed of a learned run; a scripted law has none
 
     def build(self, task: Task) -> tuple[Any, EnclosingConfig]:
         """The policy for ``task`` and the configuration to evaluate it in."""
@@ -114,5 +117,5 @@ class ScriptedRun:
         cfg = with_required_extras(world, self.spec)
         with warnings.catch_warnings():  # the paper's k1 is 0.17 % over its bound: docs/model.md says so
             warnings.simplefilter("ignore", UserWarning)
-            pol = make_policy(self.spec, cfg, seed=self.seed)
+            pol = make_policy(self.spec, cfg, seed=self.policy_seed)
         return compose(pol, cfg, self.composition)

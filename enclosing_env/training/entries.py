@@ -92,7 +92,7 @@ def resolve(text: str, wrap: str | None = None, wrap_params: str | None = None,
             raise ValueError(f"--seeds {list(seeds)} is invalid for {text!r}: a scripted controller has no "
                              "training seeds")
         comp = parse_wrap(wrap, wrap_params)
-        run = ScriptedRun(text, comp, seed=None)
+        run = ScriptedRun(text, comp)
         run.build(Task("check", "ideal"))  # a bad spec or bad parameters fail before anything runs
         kind = "callable" if ":" in text else "registered"
         return ({"name": label(text, comp), "controller": text, "kind": kind,
