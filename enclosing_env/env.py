@@ -21,6 +21,7 @@ from .core.config import EnclosingConfig, safe_repr, validate_states
 from .core.observation import layout_for
 from .core.reward import REWARD_COMPONENTS
 from .core.sim import BatchSim, StepResult, check_actions
+from .render.mixin import ViewerMixin
 
 #: The one name of the environment: PettingZoo's registry, ``metadata["name"]`` and RLlib's registry.
 ENV_ID = "enclosing/TargetEnclosing-v1"
@@ -60,7 +61,7 @@ def _record_maker(keys: tuple[str, ...]) -> Callable[..., dict[str, Any]]:
     return eval(f"lambda {args}: {{{body}}}")  # noqa: S307 - a dict display over fixed identifiers
 
 
-class EnclosingParallelEnv(ParallelEnv):
+class EnclosingParallelEnv(ViewerMixin, ParallelEnv):
     """Cooperative target enclosing (Lan, Yan & Lin 2010): n unicycles must circle a target
     clockwise on the circle of radius R, evenly spaced, each from local measurements only.
 
@@ -161,7 +162,6 @@ class EnclosingParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(
             np.tile(np.array([-np.inf, -np.inf, -np.pi]), (c.n_agents, 1)),
             np.tile(np.array([np.inf, np.inf, np.pi]), (c.n_agents, 1)), dtype=np.float64)
-        self._viewer: Any = None
         self._last: StepResult | None = None
 
     # ------------------------------------------------------------------ spaces
@@ -329,24 +329,10 @@ class EnclosingParallelEnv(ParallelEnv):
             warnings.warn("render() called with render_mode=None: pass render_mode='rgb_array' "
                           "or 'human' to parallel_env()", UserWarning, stacklevel=2)
             return None
-        if self._viewer is None:
-            from .render.viewer import Viewer  # lazy: render_mode=None never imports matplotlib
-
-            self._viewer = Viewer(self.config, mode=self.render_mode)
-        from .render.recording import world_sample
-
-        return self._viewer.draw(self._sim.state[0], self._sim.measurements, self._sim.time,
-                                 **world_sample(self._sim, self.config))
+        return self._draw_world(self._sim, 0, self.render_mode, self._sim.measurements)
 
     def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        st = self.__dict__.copy()
-        st["_viewer"] = None  # figures do not pickle; a copy opens its own on demand
-        return st
+        self._close_viewer()
 
 
 def _indent(table: str) -> str:

@@ -46,10 +46,11 @@ from .actions import ActionScaler
 from .core.config import EnclosingConfig, safe_repr
 from .core.sim import BatchSim, check_actions, check_seed
 from .env import robot_spaces, warn_unknown_reset_options
+from .render.mixin import ViewerMixin
 from .vector import slot_ends, vec_config
 
 
-class EnclosingVectorEnv(VectorEnv):
+class EnclosingVectorEnv(ViewerMixin, VectorEnv):
     """B enclosing tasks as B·n Gymnasium sub-environments (see the module docstring).
 
     Args:
@@ -91,7 +92,6 @@ class EnclosingVectorEnv(VectorEnv):
         self._pending_reset = False  # NEXT_STEP: the previous step ended the batch
         self._dead = np.zeros(self.num_envs, dtype=bool)  # slots of failed robots, already reported
         self._started = False
-        self._viewer: Any = None
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -145,19 +145,10 @@ class EnclosingVectorEnv(VectorEnv):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        if self._viewer is None:
-            from .render.viewer import Viewer
-
-            self._viewer = Viewer(self.config, mode="rgb_array")
-        from .render.recording import world_sample
-
-        b = int(self.render_env)
-        return self._viewer.draw(self.sim.state[b], None, self.sim.time, **world_sample(self.sim, self.config, b))
+        return self._draw_world(self.sim, int(self.render_env), "rgb_array")
 
     def close_extras(self, **kwargs: Any) -> None:
-        if getattr(self, "_viewer", None) is not None:
-            self._viewer.close()
-            self._viewer = None
+        self._close_viewer()
 
 
 def make_vector_env(num_envs: int = 160, **kwargs: Any) -> EnclosingVectorEnv:

@@ -64,6 +64,7 @@ from .actions import ActionScaler
 from .core.config import EnclosingConfig
 from .core.sim import BatchSim, StepResult, check_actions, check_seed
 from .env import robot_spaces, warn_unknown_reset_options
+from .render.mixin import ViewerMixin
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -95,7 +96,7 @@ def vec_config(config: EnclosingConfig | Mapping[str, Any] | None = None, preset
     return EnclosingConfig.from_kwargs(config=config, preset=preset, **fields)
 
 
-class EnclosingVecEnv(VecEnv):
+class EnclosingVecEnv(ViewerMixin, VecEnv):
     """B enclosing tasks as B·n SB3 slots (slot b·n + i = robot i of environment b), one shared
     policy. See the module docstring for the exact contract.
 
@@ -133,7 +134,6 @@ class EnclosingVecEnv(VecEnv):
         super().__init__(self.batch_size * self.n_agents, obs_space, act_space)
         self.metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
         self._actions: np.ndarray | None = None
-        self._viewer: Any = None
         self._started = False
         if seed is not None:
             self.seed(seed)
@@ -288,23 +288,10 @@ class EnclosingVecEnv(VecEnv):
     def _draw(self, b: int) -> np.ndarray | None:
         if not 0 <= b < self.batch_size:
             raise IndexError(f"render_env={b} out of range [0, {self.batch_size})")
-        if self._viewer is None:
-            from .render.viewer import Viewer  # lazy: training never imports matplotlib
-
-            self._viewer = Viewer(self.config, mode=self.render_mode or "rgb_array")
-        from .render.recording import world_sample
-
-        return self._viewer.draw(self.sim.state[b], None, self.sim.time, **world_sample(self.sim, self.config, b))
+        return self._draw_world(self.sim, b, self.render_mode or "rgb_array")
 
     def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        st = self.__dict__.copy()
-        st["_viewer"] = None  # a figure does not survive a copy (its canvas is lost): a copy draws its own
-        return st
+        self._close_viewer()
 
 
 class SlotEnds(NamedTuple):
