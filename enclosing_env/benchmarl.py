@@ -43,6 +43,7 @@ from torchrl.envs import EnvBase
 
 from .actions import ActionScaler
 from .core.config import EnclosingConfig, RewardWeights
+from .core.validation import int_at_least
 from .torchrl import GROUP, EnclosingTorchRLEnv
 
 #: The project's RL task (``enclosing_env.training.task.training_config()``: dt 0.1 s, 40 s episodes,
@@ -244,17 +245,6 @@ def _assignments(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def _nonneg_int(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
-
-
 class _Parser(argparse.ArgumentParser):
     """Usage errors in one line, as ``enclosing-env``'s (the usage is in ``--help``)."""
 
@@ -277,7 +267,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--reward-scale", type=float, default=0.1, help="rewards × this for the learner")
     ap.add_argument("--minibatch-iters", type=int, default=4, help="PPO epochs per collected batch")
     ap.add_argument("--minibatch-size", type=int, default=1024, help="PPO minibatch (frames)")
-    ap.add_argument("--checkpoint-every", type=_nonneg_int, default=0,
+    ap.add_argument("--checkpoint-every", type=int_at_least(0), default=0,
                     help="frames between checkpoints, a multiple of the frames per batch (0: at the end)")
     ap.add_argument("--eval-episodes", type=int, default=0,
                     help="after training, evaluate on this many held-out test starts (seed 0) and print it")

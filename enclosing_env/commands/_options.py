@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.config import PRESETS, EnclosingConfig
+from ..core.validation import int_at_least
 
 #: Sentinel: the flag was not given (argparse.SUPPRESS keeps it out of the namespace).
 _UNSET = argparse.SUPPRESS
@@ -248,22 +249,9 @@ def add_near_distance(parser: argparse.ArgumentParser, default: float = 0.1) -> 
                         help="pairs of robots closer than this (m) count as a near collision")
 
 
-def _int_at_least(low: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"invalid integer: {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
-        return value
-    parse.__name__ = f"integer >= {low}"
-    return parse
-
-
 #: argparse types: an integer >= 1, an integer >= 0.
-positive_int = _int_at_least(1)
-nonneg_int = _int_at_least(0)
+positive_int = int_at_least(1)
+nonneg_int = int_at_least(0)
 
 
 def positive_float(text: str) -> float:

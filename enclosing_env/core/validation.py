@@ -7,9 +7,10 @@ can use them without an import cycle.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,22 @@ def check_int(name: str, value: Any, low: int) -> None:
     """An integer >= ``low`` (bools refused)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < low:
         raise ValueError(f"{name}={safe_repr(value)} is invalid: must be an integer >= {low}")
+
+
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: the text as an integer >= ``low``, else ``argparse.ArgumentTypeError`` (which
+    argparse prints after the option's name). Shared by ``enclosing-env``'s commands and the BenchMARL
+    script, so that both word a bad count alike."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid integer: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
+        return value
+    parse.__name__ = f"integer >= {low}"
+    return parse
 
 
 def check_bool(name: str, value: Any) -> None:

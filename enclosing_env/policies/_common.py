@@ -7,6 +7,7 @@ Every controller built on ``LocalController`` is a pure function of one robot's 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -44,6 +45,38 @@ def check_param(name: str, value: Any, *, low: float | None = None, high: float 
     if high is not None and (x >= high if high_open else x > high):
         raise ValueError(f"{name}={value!r} is invalid: must be {'<' if high_open else '<='} {high:g}")
     return x
+
+
+def check_wrapper_args(inner: Any, config: Any, config_name: str, params: Any, kwargs: dict[str, Any],
+                       who: str) -> None:
+    """The checks an onboard wrapper (``Estimator``, ``SafetyFilter``) makes of its arguments: an ``inner``
+    with ``act(obs)``, an ``EnclosingConfig`` (argument ``config_name``), parameters as ``params=`` or as
+    keywords, not both; ``ValueError`` naming the offending one."""
+    if not callable(getattr(inner, "act", None)):
+        raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
+    if not isinstance(config, EnclosingConfig):
+        raise ValueError(f"{config_name}={config!r} is invalid: must be an EnclosingConfig")
+    if params is not None and kwargs:
+        raise ValueError(f"give the {who}'s parameters either as params= or as keywords, not both")
+
+
+def param(default: float | None, **bounds: Any) -> Any:
+    """A parameter record's real field with its check beside it: ``check_fields`` gives it to
+    ``check_param(name, value, **bounds)``. A bound given as a field's name is that field's
+    (already checked) value; a None default means None is allowed (it stands for "not given")."""
+    return dataclasses.field(default=default, metadata={"bounds": bounds})
+
+
+def check_fields(record: Any) -> None:
+    """Check every ``param`` field of a frozen dataclass in field order, storing ``float(value)``."""
+    for f in dataclasses.fields(record):
+        if "bounds" not in f.metadata:
+            continue
+        value = getattr(record, f.name)
+        if value is None and f.default is None:
+            continue
+        bounds = {k: getattr(record, b) if isinstance(b, str) else b for k, b in f.metadata["bounds"].items()}
+        object.__setattr__(record, f.name, check_param(f.name, value, **bounds))
 
 
 def require_extras(config: EnclosingConfig, groups: tuple[str, ...], who: str) -> None:
@@ -133,3 +166,12 @@ def reset_inner(inner: Any, rows: np.ndarray | None) -> None:
             inner_reset()
         else:
             inner_reset(rows)
+
+
+def wrapper_reset(inner: Any, rows: Any, robots: int | None, who: str) -> np.ndarray | None:
+    """A wrapper's ``reset(rows)``: checks ``rows`` (``reset_mask``), passes the reset on to ``inner``
+    (``reset_inner``) and returns the mask of the robots to restart, or None when the wrapper drops
+    all of its state (``reset()``, or no state yet: ``robots`` None)."""
+    mask = reset_mask(rows, robots, who)
+    reset_inner(inner, mask)
+    return None if robots is None else mask

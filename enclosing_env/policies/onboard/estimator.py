@@ -58,7 +58,7 @@ import numpy as np
 from ...core.config import EnclosingConfig
 from ...core.dynamics import wrap_angle
 from ...core.observation import RL_FIELDS, layout_for, rl_features
-from .._common import reset_inner, reset_mask
+from .._common import check_wrapper_args, wrapper_reset
 from ..base import real_observation
 from .gap_filter import GapFilter
 from .odometry import Odometry
@@ -85,12 +85,7 @@ class Estimator:
 
     def __init__(self, inner: Any, config: EnclosingConfig, params: EstimatorParams | None = None,
                  **kwargs: Any) -> None:
-        if not callable(getattr(inner, "act", None)):
-            raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
-        if not isinstance(config, EnclosingConfig):
-            raise ValueError(f"config={config!r} is invalid: must be an EnclosingConfig")
-        if params is not None and kwargs:
-            raise ValueError("give the estimator's parameters either as params= or as keywords, not both")
+        check_wrapper_args(inner, config, "config", params, kwargs, "estimator")
         self.params = EstimatorParams.of(params if params is not None else kwargs)
         self.inner, self.config = inner, config
         self._layout = lay = layout_for(config)
@@ -123,9 +118,8 @@ class Estimator:
         array is refused with a ``ValueError`` naming it, state untouched (``reset(100)`` would
         restart robot row 100, not start 100 episodes). Passed on to the inner controller when it
         has a ``reset`` (a ``SafetyFilter``)."""
-        mask = reset_mask(rows, self._n, type(self).__name__)
-        reset_inner(self.inner, mask)
-        if mask is None or self._n is None:
+        mask = wrapper_reset(self.inner, rows, self._n, type(self).__name__)
+        if mask is None:
             self._n = None
             return
         self.odometry.reset(mask)

@@ -60,7 +60,7 @@ import numpy as np
 from ...core.config import OBS_EXTRAS, EnclosingConfig, action_box
 from ...core.dynamics import unicycle_step
 from ...core.observation import layout_for
-from .._common import reset_inner, reset_mask
+from .._common import check_wrapper_args, wrapper_reset
 from ..base import real_observation
 from .odometry import Odometry
 from .params import FILTER_DEFAULTS, SafetyFilterParams
@@ -134,12 +134,7 @@ class SafetyFilter:
 
     def __init__(self, inner: Any, inner_config: EnclosingConfig, params: SafetyFilterParams | None = None,
                  **kwargs: Any) -> None:
-        if not callable(getattr(inner, "act", None)):
-            raise ValueError(f"inner={type(inner).__name__} is invalid: it has no act(obs) method")
-        if not isinstance(inner_config, EnclosingConfig):
-            raise ValueError(f"inner_config={inner_config!r} is invalid: must be an EnclosingConfig")
-        if params is not None and kwargs:
-            raise ValueError("give the safety filter's parameters either as params= or as keywords, not both")
+        check_wrapper_args(inner, inner_config, "inner_config", params, kwargs, "safety filter")
         self.inner = inner
         self.inner_config = inner_config
         #: the parameters, with the robot's own actuator (delay, noise) from ``inner_config`` unless given
@@ -180,9 +175,8 @@ class SafetyFilter:
         episodes); ``reset(mask)``: only those of the robots where the boolean ``mask`` (over the
         flattened robots) is True. Any other argument (an integer, an index array) is refused with
         a ``ValueError`` (``_common.reset_mask``), state untouched. Passed on to the inner controller."""
-        mask = reset_mask(rows, self._m, type(self).__name__)
-        reset_inner(self.inner, mask)
-        if mask is None or self._m is None:
+        mask = wrapper_reset(self.inner, rows, self._m, type(self).__name__)
+        if mask is None:
             self._m = None
             return
         self.odometry.reset(mask)
