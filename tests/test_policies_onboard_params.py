@@ -68,3 +68,29 @@ def test_estimator_params_of_a_dict_or_a_record():
     assert SafetyFilterParams.of({"d_min": 0.2}).d_min == 0.2
     with pytest.raises(ValueError, match="safety filter parameters"):
         SafetyFilterParams.of([1])
+
+
+@pytest.mark.parametrize("record", [EstimatorParams, SafetyFilterParams])
+def test_every_real_field_is_checked_and_stored_as_a_float(record):
+    reals = [f.name for f in dataclasses.fields(record) if f.type in ("float", "float | None")]
+    assert len(reals) > 10
+    for name in reals:
+        with pytest.raises(ValueError, match=rf"^{name}=nan is invalid: must be finite$"):
+            record(**{name: float("nan")})
+    p = record(**{name: np.float32(getattr(record(), name) or 0.5) for name in reals})
+    assert all(type(getattr(p, name)) is float for name in reals)
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"accel": 0.5, "accel_max": 0.1}, "accel_max=0.1 is invalid: must be >= 0.5"),
+    ({"psi_gain": 0.2, "psi_gain_min": 0.3}, "psi_gain_min=0.3 is invalid: must be <= 0.2"),
+    ({"speedup_v0": 0.2, "speedup_v1": 0.2}, "speedup_v1=0.2 is invalid: must be > 0.2"),
+])
+def test_a_bound_set_by_another_field_is_that_fields_value(fields, message):
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        EstimatorParams(**fields)
+
+
+def test_a_none_actuator_field_stays_none_until_resolved():
+    p = SafetyFilterParams(sigma_v=None, sigma_omega=0.2)
+    assert p.sigma_v is None and p.sigma_omega == 0.2
