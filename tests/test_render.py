@@ -365,3 +365,44 @@ def test_animation_view_is_fixed_and_holds_every_robot() -> None:
         assert len(limits) == 1  # no zoom mid-animation
     finally:
         viewer.close()
+
+
+def _adapters():
+    from enclosing_env.env import parallel_env
+    from enclosing_env.gym_vector import EnclosingVectorEnv
+    from enclosing_env.vector import EnclosingVecEnv
+
+    def pz():
+        env = parallel_env(render_mode="rgb_array", n_agents=3)
+        env.reset(seed=0)
+        return env
+
+    def sb3():
+        env = EnclosingVecEnv(batch_size=2, seed=0, render_mode="rgb_array", n_agents=3)
+        env.reset()
+        return env
+
+    def gym():
+        env = EnclosingVectorEnv(batch_size=2, render_mode="rgb_array", n_agents=3)
+        env.reset(seed=0)
+        return env
+
+    return [pz, sb3, gym]
+
+
+@pytest.mark.parametrize("make", _adapters(), ids=["parallel_env", "EnclosingVecEnv", "EnclosingVectorEnv"])
+def test_the_adapters_share_one_viewer_that_copies_drop_and_close_ends(make, headless) -> None:
+    import pickle
+
+    from enclosing_env.render.mixin import ViewerMixin
+
+    env = make()
+    assert isinstance(env, ViewerMixin) and "__getstate__" not in type(env).__dict__  # the one copy rule
+    frame = env.render()
+    assert frame is not None and frame.ndim == 3 and env._viewer is not None
+    copy = pickle.loads(pickle.dumps(env))
+    assert copy._viewer is None  # a figure is not copied: the copy opens its own
+    np.testing.assert_array_equal(copy.render(), frame)
+    for e in (env, copy):
+        e.close()
+        assert e._viewer is None

@@ -5,6 +5,7 @@ Importing this package does not import matplotlib; the modules that draw import 
 first draw. Submodules:
 
 * ``viewer``    — ``Viewer`` used by ``env.render()`` and the ``render`` command
+* ``mixin``     — ``ViewerMixin``: the adapters' one viewer (opened on the first frame, closed, not copied)
 * ``recording`` — ``Recorder``, ``Rollout``, ``record_rollout`` (numpy only)
 * ``plots``     — y_e(t), θ_e(t), ψ⁻(t), v(t)/ω(t), regions(t), trajectory snapshots
 * ``animation`` — ``save_animation`` (GIF via Pillow, MP4 via ffmpeg)
