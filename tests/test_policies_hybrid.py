@@ -111,6 +111,15 @@ def test_gains_refuse_undefined_laws(changes: dict) -> None:
         HybridGains(**changes)
 
 
+@pytest.mark.parametrize("name", ["gamma0", "k", "k1", "k_alpha"])
+def test_a_gain_given_as_none_is_named(name: str) -> None:
+    """Only δ and v_out mean something by None; any other gain given as None is refused by name
+    (it used to slip past the checks: accepted, or a TypeError later)."""
+    with pytest.raises(ValueError, match=f"^{name}=None is invalid: must be a real number$"):
+        HybridGains(**{name: None})
+    assert HybridGains(delta=None, v_out=None).delta_is_default
+
+
 def test_check_gains_flags_exactly_papers_k1() -> None:
     msgs = check_gains(HybridGains.paper(), PAPER)
     bound = DELTA * VMAX / R  # sin(0.1)·12/3 = 0.399334

@@ -33,6 +33,7 @@ from ..core.dynamics import saturate
 from ..core.jit import inline, kernel, prange, wrap
 from ..core.observation import layout_for
 from ..core.sensing import _orbit_error, orbit_errors
+from ._common import check_fields, param
 from .base import check_config, real_observation
 
 #: Floor on d_i0 = R + y_e in the terms v·cos θ_e / (R + y_e): only a robot closer than this to
@@ -81,34 +82,26 @@ class HybridGains:
     default δ follows a new ε.
     """
 
-    gamma0: float = 0.24
-    c: float = 0.5
-    a: float = 1.3
-    eps: float = 0.1
-    k: float = 4.0
-    k1: float = 0.4
-    k2: float = 0.3
-    k3: float = 1.0
-    k4: float = 1.0
-    k5: float = 1.0
-    delta: float | None = None
-    v_out: float | None = None
-    k_alpha: float = 2.0
+    gamma0: float = param(0.24)
+    c: float = param(0.5)
+    a: float = param(1.3)
+    eps: float = param(0.1)
+    k: float = param(4.0)
+    k1: float = param(0.4)
+    k2: float = param(0.3)
+    k3: float = param(1.0)
+    k4: float = param(1.0)
+    k5: float = param(1.0)
+    delta: float | None = param(None)
+    v_out: float | None = param(None)
+    k_alpha: float = param(2.0)
     swap_spacing_sign: bool = False
     # True when δ was defaulted to sin ε (so that ``replace(eps=...)`` re-derives it).
     delta_is_default: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("swap_spacing_sign", "delta_is_default") or value is None:
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise ValueError(f"{f.name}={value!r} is invalid: must be a real number")
-            if not math.isfinite(float(value)):
-                raise ValueError(f"{f.name}={value!r} is invalid: must be finite")
-            set_(self, f.name, float(value))
+        check_fields(self)  # every gain a finite real (δ and v_out: or None)
         if not isinstance(self.swap_spacing_sign, (bool, np.bool_)):
             raise ValueError(f"swap_spacing_sign={self.swap_spacing_sign!r} is invalid: must be a bool")
         if self.delta is None:
