@@ -11,15 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._options import (
-    add_config_options,
-    add_near_distance,
-    add_out,
-    add_quiet,
-    config_from_options,
-    nonneg_int,
-    positive_int,
-)
+from . import _options as opt
 
 HELP = "evaluate a policy (hybrid, random, zero or module:callable) over many episodes"
 
@@ -27,14 +19,14 @@ HELP = "evaluate a policy (hybrid, random, zero or module:callable) over many ep
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", default="hybrid",
                         help="hybrid | random | zero | module:callable (callable(config) -> policy)")
-    parser.add_argument("--episodes", type=positive_int, default=200, help="number of episodes")
-    parser.add_argument("--seed", type=nonneg_int, default=0, help="root seed of the starts")
-    parser.add_argument("--batch-size", type=positive_int, default=1000, help="episodes simulated at once")
-    add_near_distance(parser)
-    add_out(parser, "runs/evaluate")
+    parser.add_argument("--episodes", type=opt.positive_int, default=200, help="number of episodes")
+    parser.add_argument("--seed", type=opt.nonneg_int, default=0, help="root seed of the starts")
+    parser.add_argument("--batch-size", type=opt.positive_int, default=1000, help="episodes simulated at once")
+    opt.add_near_distance(parser)
+    opt.add_out(parser, "runs/evaluate")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    add_quiet(parser)
-    add_config_options(parser)
+    opt.add_quiet(parser)
+    opt.add_config_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from ..policies.registry import make_policy
     from ..reporting import EVALUATION_FILES, format_summary, prepare_output_dir, write_evaluation
 
-    config = config_from_options(args)
+    config = opt.config_from_options(args)
     policy = make_policy(args.policy, config, seed=args.seed)  # seed: only the random policy draws
     prepare_output_dir(args.out, EVALUATION_FILES)  # before simulating: a bad --out fails at once
     ev = evaluate(policy, config, args.episodes, args.seed, batch_size=args.batch_size,
