@@ -19,6 +19,7 @@ from .metrics import TeamMetrics
 from .observation import layout_for
 from .sensing import Measurements
 from .state import PhysicsTrace, SimState, StepResult
+from .step import Instant
 from .streams import SPLITS, root_entropy
 
 __all__ = ["BatchSim", "PhysicsTrace", "SimState", "StepResult", "check_actions", "check_seed"]
@@ -103,12 +104,9 @@ class BatchSim:
         self.layout = layout_for(config)
         self.plan = core_step.make_plan(config)
         self._root: int | None = None
+        self.n_steps = self.plan.n_steps
         self.world: SimState | None = None
-        self.measurements: Measurements | None = None
-        self.observed: Measurements | None = None
-        self.team: TeamMetrics | None = None
-        self.goal: Measurements | None = None
-        self.last_obs: np.ndarray | None = None
+        self._now: Instant | StepResult | None = None  # what the last reset or step gave
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, initial_state: Any = None, episodes: Any = None) -> np.ndarray:
@@ -143,9 +141,7 @@ class BatchSim:
         with using_threads(self.threads):
             self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given,
                                                 plan=self.plan)
-        self.measurements, self.observed, self.team = first.measurements, first.observed, first.team
-        self.goal = first.goal
-        self.last_obs = first.obs
+        self._now = first
         return first.obs
 
     # ------------------------------------------------------------------ step
@@ -163,7 +159,7 @@ class BatchSim:
         """
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        if self.steps >= self.config.n_steps:
+        if self.world.steps >= self.n_steps:
             raise RuntimeError("the episode has ended (time limit): call reset()")
         a = actions if validated else self.check_actions(actions)
         if self.threads is None:
@@ -171,12 +167,36 @@ class BatchSim:
         else:
             with using_threads(self.threads):
                 self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
-        self.measurements, self.observed, self.team = res.measurements, res.observed, res.team
-        self.goal = res.goal
-        self.last_obs = res.obs
+        self._now = res
         return res
 
     # ------------------------------------------------------------------ views
+    # (read from the last result when asked: the fused step builds its records on first use)
+    @property
+    def measurements(self) -> Measurements | None:
+        """The truth at the current instant, as the robots' sensors see it."""
+        return None if self._now is None else self._now.measurements
+
+    @property
+    def observed(self) -> Measurements | None:
+        """What the robots measured at the current instant."""
+        return None if self._now is None else self._now.observed
+
+    @property
+    def team(self) -> TeamMetrics | None:
+        """The team's metrics at the current instant."""
+        return None if self._now is None else self._now.team
+
+    @property
+    def goal(self) -> Measurements | None:
+        """The truth that judges the team (``StepResult.goal``)."""
+        return None if self._now is None else self._now.goal
+
+    @property
+    def last_obs(self) -> np.ndarray | None:
+        """The observation at the current instant (B, n, obs_dim)."""
+        return None if self._now is None else self._now.obs
+
     @property
     def steps(self) -> int:
         """Control steps since the reset."""

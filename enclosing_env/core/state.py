@@ -10,7 +10,9 @@ never modified in place once in a record.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -127,3 +129,45 @@ class StepResult:
     alive: np.ndarray | None = None         # (B, n) after the step
     target: np.ndarray | None = None        # (B, 2) target position after the step
     goal: Measurements | None = None        # the truth that judges the team (see below)
+
+    @classmethod
+    def lazy(cls, build: Callable[..., dict[str, Any]], args: tuple, **given: Any) -> StepResult:
+        """A result with the fields ``given`` now and the others from ``build(*args)`` (a dict of
+        the missing fields), run on the first read of any of them: the same object once built
+        (equality, ``repr``, ``replace``, pickling and copies read the fields)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "__dict__", given)
+        given[_PENDING] = (build, args)
+        return obj
+
+    def __getattr__(self, name: str) -> Any:
+        # Only reached for a name missing from the instance: a field still to be built, or none.
+        d = self.__dict__
+        pending = d.get(_PENDING)
+        if pending is None or name not in _RESULT_FIELDS:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self._build()
+        return d[name]
+
+    def _build(self) -> None:
+        d = self.__dict__
+        pending = d.pop(_PENDING, None)
+        if pending is not None:
+            d.update(pending[0](*pending[1]))
+            # the field order of a built record, as __init__ would give
+            ordered = {f: d[f] for f in _RESULT_FIELDS}
+            d.clear()
+            d.update(ordered)
+
+    def __getstate__(self) -> dict[str, Any]:
+        self._build()
+        return self.__dict__
+
+
+_PENDING = "_pending"
+_RESULT_FIELDS = tuple(f.name for f in fields(StepResult))
+# A field's default is also a class attribute, which would answer for a field still to be built
+# (``__getattr__`` only runs when the lookup fails); __init__ keeps its own copy of the defaults.
+for _f in fields(StepResult):
+    if hasattr(StepResult, _f.name):
+        delattr(StepResult, _f.name)

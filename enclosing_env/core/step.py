@@ -66,6 +66,7 @@ from .sensing import (
     Measurements,
     Roles,
     SenseParams,
+    SenseRows,
     _range_flag,
     _sense_envs,
     _sense_rows,
@@ -121,6 +122,7 @@ class Plan:
     params: np.ndarray          # (1,) FUSED_PARAMS
     weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
+    n_steps: int                # control steps per episode (``config.n_steps``, a property that computes)
     traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
 
 
@@ -147,7 +149,7 @@ def make_plan(config: EnclosingConfig) -> Plan:
     weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
     return Plan(config, config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
                 config.target_motion.moving, config.target, _fused_eligible(config), params, weights,
-                np.array([[[config.v_max, config.omega_max]]]))
+                np.array([[[config.v_max, config.omega_max]]]), config.n_steps)
 
 
 def _plan_for(config: EnclosingConfig, plan: Plan | None) -> Plan:
@@ -304,7 +306,7 @@ def staged_step(config: EnclosingConfig, state: SimState, actions: np.ndarray, p
                                 steps=s + 1, queue=queue, last_d=m.d, blocks=blocks,
                                 clip_count=state.clip_count + clipped)
     obs, observed, state = _observe(config, P, state, m, new_alive)
-    truncated = (np.ones if s + 1 >= config.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
+    truncated = (np.ones if s + 1 >= P.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
     return state, StepResult(obs, total_reward(comps, config.reward_weights), comps, clipped, truncated, team, m,
                              a, failing, observed, trace, new_alive, tgt.pos, goal)
 
@@ -346,6 +348,39 @@ class FusedOutputs(NamedTuple):
 
 #: The batch axis of each of the fused kernel's outputs (the threads' slices are joined along it).
 _BATCH_AXIS = FusedOutputs(0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 0)
+
+N_COMPONENTS = len(REWARD_COMPONENTS)
+
+
+class Packed(NamedTuple):
+    """The fused kernel's outputs as it writes them: nine arrays, one allocation each (the
+    fifteen ``FusedOutputs`` are views of them: ``unpack``; the B = 1 step pays per array)."""
+
+    planes_f: np.ndarray        # (F_PLANES + 1 + 12, B, n): the sense floats, the reward, the components
+    planes_b: np.ndarray        # (1 + B_PLANES + 2k, B, n): clipped, the sense booleans, trace D0, trace Z0
+    sense_i: np.ndarray         # (I_PLANES, B, n)
+    robots: np.ndarray          # (B, n, 3)
+    applied: np.ndarray         # (B, n, 2)
+    trace_pos: np.ndarray       # (k, B, n, 2)
+    env_f: np.ndarray           # (k + 4, B): the trace's minimum distances, then team_f
+    team_b: np.ndarray          # (3, B)
+    obs: np.ndarray             # (B, n, obs_dim) float32
+
+
+_PACKED_BATCH_AXIS = Packed(1, 1, 1, 0, 0, 1, 1, 1, 0)
+_REWARD_PLANE = F_PLANES           # planes_f: the reward after the sense floats, then the components
+_CLIPPED_PLANE = 0                 # planes_b: clipped first, then the sense booleans, then the trace flags
+
+
+def _unpack(pk: Packed, k: int) -> FusedOutputs:
+    """The named outputs, as views of the packed arrays (the one place that maps one to the other)."""
+    f, b = pk.planes_f, pk.planes_b
+    return FusedOutputs(pk.robots, pk.applied, b[_CLIPPED_PLANE], f[:F_PLANES], b[1:1 + B_PLANES], pk.sense_i,
+                        f[_REWARD_PLANE], f[_REWARD_PLANE + 1:], pk.trace_pos, b[1 + B_PLANES:1 + B_PLANES + k],
+                        b[1 + B_PLANES + k:], pk.env_f[:k], pk.env_f[k:], pk.team_b, pk.obs)
+
+
+_unpack_compiled = inline(_unpack)
 
 
 @inline
@@ -406,11 +441,12 @@ def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> 
 
 @kernel
 def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compiled
-    """The ideal world's step for every environment: ``FusedInputs`` and ``FusedOutputs`` (as
+    """The ideal world's step for every environment: ``FusedInputs`` and ``Packed`` (as
     plain tuples: numba unboxes those faster than named ones), ``FUSED_PARAMS`` and the reward
     weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
     the row functions whole only once per call (see ``sensing._sense_envs``)."""
-    x, out, p = FusedInputs(*inputs), FusedOutputs(*outputs), params[0]
+    x, p = FusedInputs(*inputs), params[0]
+    out = _unpack_compiled(Packed(*outputs), p["k"])
     sense_p = SenseParams(p["R"], p["r0"], p["sensing_radius"], p["nearest"], p["neighbours"])
     team_p = TeamParams(p["n_agents"], p["tol"], p["tol_fine"])
     reward_p = RewardParams(p["n_agents"], p["R"], p["r0"], p["closing_scale"], p["speed_ref"])
@@ -473,63 +509,88 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     x = FusedInputs(state.robots, a, P.bound3 if state.bounds is None else state.bounds, state.last_d)
     T = threads()
     if T > 1 and B >= _MIN_SLICE * T:
-        out = _fused_sliced(P, x, T)
+        out = _packed_sliced(P, x, T)
     else:
-        out = run_fused(P, x)
+        out = run_packed(P, x)
+    clipped = out.planes_b[_CLIPPED_PLANE]
+    if pre_clipped is not None:  # the step's own fresh mask: merged in place
+        np.logical_or(clipped, pre_clipped, out=clipped)
+    s = state.steps + 1
+    state = state.evolve(robots=out.robots, steps=s, last_d=out.planes_f[_D_PLANE],
+                         clip_count=state.clip_count + clipped)
+    truncated = (np.ones if s >= P.n_steps else np.zeros)(B, dtype=bool)
+    nobody_failed, _, _ = _ideal_trace(P, B, n)
+    # The records over the kernel's rows (measurements, metrics, trace, components) are built
+    # on first use: a caller that reads only the observation and the reward never pays for them.
+    return state, StepResult.lazy(_fused_records, (P, out), obs=out.obs, reward=out.planes_f[_REWARD_PLANE],
+                                  clipped=clipped,
+                                  truncated=truncated, terminated=nobody_failed, alive=state.alive,
+                                  target=state.target.pos)
+
+
+#: d_i0's plane among the sense rows' floats (``SenseRows`` field order).
+_D_PLANE = SenseRows._fields.index("d")
+
+
+def _fused_records(P: Plan, pk: Packed) -> dict[str, Any]:
+    """The fused step's lazily built ``StepResult`` fields: records over the kernel's rows."""
+    out = _unpack(pk, P.k)
+    B, n = out.clipped.shape
     m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
-    everyone, target = _ideal_trace(P, B, n)
+    _, everyone, target = _ideal_trace(P, B, n)
     trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
     spacing, e_y, e_theta, md = out.team_f
     all_in, holds, holds_fine = out.team_b
     tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
-    clipped = out.clipped
-    if pre_clipped is not None:  # the step's own fresh mask: merged in place
-        np.logical_or(clipped, pre_clipped, out=clipped)
-    s = state.steps + 1
-    state = state.evolve(robots=out.robots, steps=s, last_d=m.d, clip_count=state.clip_count + clipped)
-    truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
-    return state, StepResult.of(out.obs, out.reward, Components(out.components), clipped, truncated, tm, m,
-                                out.applied, np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+    return {"components": Components(out.components), "team": tm, "measurements": m, "physical_actions": out.applied,
+            "observed": m, "trace": trace, "goal": m}
 
 
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
 _MIN_SLICE = 64
 
 
-def _fused_outputs(P: Plan, B: int, n: int) -> FusedOutputs:
+def _packed_outputs(P: Plan, B: int, n: int) -> Packed:
     """Fresh output arrays of the fused kernel for B environments (a step never reuses them:
     what it returns is the caller's to keep)."""
     k = P.k
-    return FusedOutputs(np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((B, n), dtype=np.bool_),
-                        np.empty((F_PLANES, B, n)), np.empty((B_PLANES, B, n), dtype=np.bool_),
-                        np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n)),
-                        np.empty((len(REWARD_COMPONENTS), B, n)), np.empty((k, B, n, 2)),
-                        np.empty((k, B, n), dtype=np.bool_), np.empty((k, B, n), dtype=np.bool_), np.empty((k, B)),
-                        np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
-                        np.empty((B, n, P.layout.dim), dtype=np.float32))
+    return Packed(np.empty((F_PLANES + 1 + N_COMPONENTS, B, n)), np.empty((1 + B_PLANES + 2 * k, B, n), dtype=np.bool_),
+                  np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n, 3)), np.empty((B, n, 2)),
+                  np.empty((k, B, n, 2)), np.empty((k + 4, B)), np.empty((3, B), dtype=np.bool_),
+                  np.empty((B, n, P.layout.dim), dtype=np.float32))
 
 
-def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
+def run_packed(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> Packed:
     """The fused kernel on ``x`` into fresh outputs (``params``: ``P.params`` unless given)."""
     B, n = x.robots.shape[0], x.robots.shape[1]
-    out = _fused_outputs(P, B, n)
+    out = _packed_outputs(P, B, n)
     _fused_kernel(tuple(x), P.params if params is None else params, P.weights, tuple(out))
     return out
 
 
-def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
+def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
+    """``run_packed``'s outputs by name."""
+    return _unpack(run_packed(P, x, params), P.k)
+
+
+def _packed_sliced(P: Plan, x: FusedInputs, T: int) -> Packed:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
     B = x.robots.shape[0]
     cuts = [B * t // T for t in range(T + 1)]
     own_bounds = x.bounds.shape[0] == B
 
-    def run(lo: int, hi: int) -> FusedOutputs:
-        return run_fused(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
-                                        x.last_d[lo:hi]))
+    def run(lo: int, hi: int) -> Packed:
+        return run_packed(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
+                                         x.last_d[lo:hi]))
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
-    return FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_BATCH_AXIS))
+    return Packed._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_PACKED_BATCH_AXIS))
+
+
+def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
+    """``_packed_sliced``'s outputs by name."""
+    return _unpack(_packed_sliced(P, x, T), P.k)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
@@ -542,17 +603,19 @@ def _pool(T: int) -> ThreadPoolExecutor:
     return pool
 
 
-def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Read-only (k, B, n) all True (who is alive and present at each physics instant of the
-    ideal world) and (k, B, 2) the target at rest at each instant, made once per batch size."""
+def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only arrays of the ideal world, made once per batch size: (B, n) all False (nobody
+    fails), (k, B, n) all True (who is alive and present at each physics instant) and (k, B, 2)
+    the target at rest at each instant."""
     hit = P.traces.get(B)
     if hit is None:
+        nobody = np.zeros((B, n), dtype=bool)
         everyone = np.ones((P.k, B, n), dtype=bool)
         target = np.empty((P.k, B, 2))
         target[...] = P.static_target
-        for arr in (everyone, target):
+        for arr in (nobody, everyone, target):
             arr.flags.writeable = False
-        hit = P.traces[B] = (everyone, target)
+        hit = P.traces[B] = (nobody, everyone, target)
     return hit
 
 
