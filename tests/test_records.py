@@ -56,3 +56,38 @@ def test_the_step_builds_the_same_records():
     rebuilt = Measurements(**fields)
     assert rebuilt.__dict__.keys() == m.__dict__.keys()
     assert isinstance(m.sep, Separation) and set(m.sep.__dict__) == {f.name for f in dataclasses.fields(Separation)}
+
+
+def test_a_lazy_step_result_is_the_built_one():
+    """The fused step builds its records on first read (``StepResult.lazy``): every field reads
+    as the staged step's, defaulted fields included, and copies, pickles and ``replace`` see them."""
+    import copy
+
+    from enclosing_env.core import step as core_step
+    from enclosing_env.core.state import StepResult
+
+    sim = BatchSim(EnclosingConfig(), 2)
+    sim.reset(seed=3)
+    a = np.random.default_rng(4).uniform(-1.5, 1.5, (2, 5, 2)) * [sim.config.v_max, sim.config.omega_max]
+    world = sim.world
+    res = sim.step(a)
+    assert "measurements" not in res.__dict__  # not built yet: the fused step ran
+    assert res.goal is res.measurements is res.observed and res.goal is sim.goal  # defaulted fields too
+    _, staged = core_step.staged_step(sim.config, world, a, sim.plan)
+    for f in dataclasses.fields(StepResult):
+        x, y = getattr(res, f.name), getattr(staged, f.name)
+        assert type(x) is type(y), f.name
+    np.testing.assert_allclose(res.measurements.d, staged.measurements.d, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.trace.min_distance, staged.trace.min_distance, rtol=0, atol=1e-12)
+    assert sim.team.min_distance.tolist() == res.team.min_distance.tolist()
+    fresh = sim.step(a)
+    for other in (pickle.loads(pickle.dumps(fresh)), copy.copy(fresh), dataclasses.replace(fresh, reward=fresh.reward)):
+        for f in dataclasses.fields(StepResult):
+            x, y = getattr(other, f.name), getattr(fresh, f.name)
+            assert type(x) is type(y) or f.name == "components", f.name  # Components pickles as a dict
+        assert {c: v.tolist() for c, v in other.components.items()} == \
+            {c: v.tolist() for c, v in fresh.components.items()}
+        np.testing.assert_array_equal(other.team.spacing_error, fresh.team.spacing_error)
+        np.testing.assert_array_equal(other.measurements.sep.psi_minus, fresh.measurements.sep.psi_minus)
+    with pytest.raises(AttributeError, match="no attribute 'bogus'"):
+        fresh.bogus  # noqa: B018

@@ -741,6 +741,29 @@ def sense(state: np.ndarray, R: float, r0: float, target: Any,
     return measurements_from_rows(sense_rows(F, Bo, I), nearest, neighbours)
 
 
+def _plane(name: str) -> int:
+    """The plane of ``SenseRows`` field ``name`` within its buffer (floats, booleans or indices)."""
+    i = SenseRows._fields.index(name)
+    return i if i < F_PLANES else i - F_PLANES if i < F_PLANES + B_PLANES else i - F_PLANES - B_PLANES
+
+
+_PHI, _D, _ALPHA, _Y_E, _THETA_E, _PSI_M, _PSI_P, _RELAY_D, _RELAY_B, _NEAR_D, _NEAR_B, _AHEAD_D, _AHEAD_B, \
+    _BEHIND_D, _BEHIND_B = (_plane(f) for f in SenseRows._fields[:F_PLANES])
+_IN_D0, _IN_RANGE, _SENSED, _HAS, _RELAY, _NEAR = (_plane(f) for f in SenseRows._fields[F_PLANES:F_PLANES + 6])
+_NEXT, _PREV, _RELAY_I = (_plane(f) for f in ("next_idx", "prev_idx", "relay_idx"))
+
+
+def measurements_from_planes(F: np.ndarray, Bo: np.ndarray, I: np.ndarray, nearest: bool,
+                             neighbours: bool) -> Measurements:
+    """``measurements_from_rows(sense_rows(F, Bo, I), ...)`` taking only the planes it keeps
+    (the B = 1 step pays per view)."""
+    sep = Separation.of(F[_PSI_M], F[_PSI_P], Bo[_HAS], I[_NEXT], I[_PREV])
+    return Measurements.of(F[_PHI], F[_D], F[_ALPHA], F[_Y_E], F[_THETA_E], Bo[_IN_D0], Bo[_IN_RANGE], Bo[_SENSED],
+                           sep, Relay.of(Bo[_RELAY], I[_RELAY_I], F[_RELAY_D], F[_RELAY_B]),
+                           Nearest.of(Bo[_NEAR], F[_NEAR_D], F[_NEAR_B]) if nearest else None,
+                           Neighbours.of(F[_AHEAD_D], F[_AHEAD_B], F[_BEHIND_D], F[_BEHIND_B]) if neighbours else None)
+
+
 def measurements_from_rows(r: SenseRows, nearest: bool, neighbours: bool) -> Measurements:
     """The ``Measurements`` record over the rows ``_sense_row`` wrote (views, no copies)."""
     sep = Separation.of(r.psi_minus, r.psi_plus, r.has_neighbour, r.next_idx, r.prev_idx)

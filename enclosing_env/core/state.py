@@ -144,7 +144,7 @@ class StepResult:
         # Only reached for a name missing from the instance: a field still to be built, or none.
         d = self.__dict__
         pending = d.get(_PENDING)
-        if pending is None or name not in _RESULT_FIELDS:
+        if pending is None or name not in _LAZY_FIELDS:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         self._build()
         return d[name]
@@ -154,10 +154,6 @@ class StepResult:
         pending = d.pop(_PENDING, None)
         if pending is not None:
             d.update(pending[0](*pending[1]))
-            # the field order of a built record, as __init__ would give
-            ordered = {f: d[f] for f in _RESULT_FIELDS}
-            d.clear()
-            d.update(ordered)
 
     def __getstate__(self) -> dict[str, Any]:
         self._build()
@@ -165,7 +161,7 @@ class StepResult:
 
 
 _PENDING = "_pending"
-_RESULT_FIELDS = tuple(f.name for f in fields(StepResult))
+_LAZY_FIELDS = frozenset(f.name for f in fields(StepResult))
 # A field's default is also a class attribute, which would answer for a field still to be built
 # (``__getattr__`` only runs when the lookup fails); __init__ keeps its own copy of the defaults.
 for _f in fields(StepResult):

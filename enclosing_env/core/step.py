@@ -70,10 +70,10 @@ from .sensing import (
     _range_flag,
     _sense_envs,
     _sense_rows,
-    measurements_from_rows,
+    measurements_from_planes,
+    measurements_from_rows,  # noqa: F401 - the fused kernel's rows by name (tests read it from here)
     range_flags,
     sense,
-    sense_rows,
     separation_angles,
 )
 from .state import PhysicsTrace, SimState, StepResult
@@ -533,17 +533,19 @@ _D_PLANE = SenseRows._fields.index("d")
 
 
 def _fused_records(P: Plan, pk: Packed) -> dict[str, Any]:
-    """The fused step's lazily built ``StepResult`` fields: records over the kernel's rows."""
-    out = _unpack(pk, P.k)
-    B, n = out.clipped.shape
-    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
+    """The fused step's lazily built ``StepResult`` fields: records over the kernel's rows (views
+    of ``Packed`` taken directly: ``_unpack`` gives the same arrays)."""
+    f, bo, k = pk.planes_f, pk.planes_b, P.k
+    B, n = pk.robots.shape[0], pk.robots.shape[1]
+    m = measurements_from_planes(f, bo[1:1 + B_PLANES], pk.sense_i, P.nearest, P.neighbours)
     _, everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
-    spacing, e_y, e_theta, md = out.team_f
-    all_in, holds, holds_fine = out.team_b
-    tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
-    return {"components": Components(out.components), "team": tm, "measurements": m, "physical_actions": out.applied,
-            "observed": m, "trace": trace, "goal": m}
+    ef = pk.env_f
+    trace = PhysicsTrace.of(pk.trace_pos, target, everyone, everyone, bo[1 + B_PLANES:1 + B_PLANES + k],
+                            bo[1 + B_PLANES + k:], ef[:k])
+    tb = pk.team_b
+    tm = TeamMetrics.of(ef[k], ef[k + 1], ef[k + 2], tb[0], tb[1], tb[2], ef[k + 3])
+    return {"components": Components(f[_REWARD_PLANE + 1:]), "team": tm, "measurements": m,
+            "physical_actions": pk.applied, "observed": m, "trace": trace, "goal": m}
 
 
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
