@@ -14,11 +14,16 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import json
 import os
 import platform
 import pstats
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -27,6 +32,10 @@ from enclosing_env.evaluation import evaluate, summarize
 from enclosing_env.policies.hybrid import HybridPolicy
 
 TARGET_S = 5.0
+#: Issue 33's goal: at most this fraction of the reference core's time for the target case.
+TARGET_RATIO = 0.4
+REFERENCE_REV = "eb70d5f"
+REPO = Path(__file__).resolve().parents[1]
 
 
 class TimedPolicy:
@@ -53,9 +62,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="smoke run: 50 episodes of 2 s")
     p.add_argument("--profile", action="store_true", help="print the top functions by own time")
+    p.add_argument("--previous", default=None, metavar="REV",
+                   help=f"also time the same case with the package as of git commit REV (issue 33's reference: "
+                        f"{REFERENCE_REV}, the core of the day the goal was set), in a subprocess, alternating "
+                        f"with this package's, --rounds times; the goal is then the ratio of their CPU times")
+    p.add_argument("--rounds", type=int, default=1, help="alternating rounds with --previous (best kept)")
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.quick:
         args.episodes, args.max_time, args.batch_size = 50, 2.0, 50
+    if args.worker:
+        return _worker(args)
+    if args.previous is not None:
+        return _compare(args, argv if argv is not None else sys.argv[1:])
 
     cfg = EnclosingConfig(n_agents=args.n_agents, dt=args.dt, max_time=args.max_time)
     policy = TimedPolicy(HybridPolicy(cfg, warn=False))  # the paper's k1 over its bound: known
@@ -90,6 +109,73 @@ def main(argv: list[str] | None = None) -> int:
     if prof is not None:
         print()
         pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(20)
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    """One timed evaluation of the case, as a JSON line (the package on PYTHONPATH's)."""
+    import enclosing_env
+
+    cfg = EnclosingConfig(n_agents=args.n_agents, dt=args.dt, max_time=args.max_time)
+    policy = HybridPolicy(cfg, warn=False)
+    evaluate(policy, cfg, min(args.batch_size, 4), args.seed, batch_size=min(args.batch_size, 4))  # compile
+    c0 = time.process_time()
+    evaluate(policy, cfg, args.episodes, args.seed, batch_size=args.batch_size)
+    print(json.dumps({"cpu": time.process_time() - c0, "file": enclosing_env.__file__}))
+    return 0
+
+
+def _run_worker(pythonpath: str, argv: list[str]) -> dict:
+    rest = [a for a in argv if not a.startswith("--previous") and not a.startswith("--rounds")]
+    env = dict(os.environ, PYTHONPATH=pythonpath)
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), *_strip_values(rest), "--worker"],
+                          capture_output=True, text=True, env=env, cwd=pythonpath)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the worker failed: {proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _strip_values(argv: list[str]) -> list[str]:
+    """argv without the values of --previous and --rounds given as separate words."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--previous", "--rounds"):
+            skip = True
+        else:
+            out.append(a)
+    return out
+
+
+def _compare(args: argparse.Namespace, argv: list[str]) -> int:
+    """This package against the one at ``args.previous``, alternating rounds, CPU time of each."""
+    tmp = tempfile.mkdtemp(prefix="bench_eval_prev_")
+    try:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", args.previous, "enclosing_env"],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        argv = _strip_values([a for a in argv if "=" not in a or not a.startswith(("--previous", "--rounds"))])
+        best: dict[str, float] = {}
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        for _ in range(max(1, args.rounds)):
+            for name, path in (("ours", str(REPO)), ("previous", tmp)):
+                r = _run_worker(path, argv)
+                if not r["file"].startswith(path):
+                    raise RuntimeError(f"the {name} worker imported {r['file']}, not the package under {path}")
+                best[name] = min(best.get(name, float("inf")), r["cpu"])
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    ratio = best["ours"] / best["previous"]
+    print(f"bench_eval: hybrid law, n={args.n_agents}, dt={args.dt:g}, {args.max_time:g} s, {args.episodes} episodes, "
+          f"batch {args.batch_size}; CPU time, best of {max(1, args.rounds)} alternating round(s), load {load:.2f}")
+    print(f"  ours {best['ours']:.2f} s, at {args.previous} {best['previous']:.2f} s: {ratio:.2f}×")
+    target_case = (args.episodes, round(args.max_time / args.dt), args.n_agents) == (1000, 6000, 5)
+    what = "1,000 hybrid episodes of 60 s at dt = 0.01: ours / the reference core"
+    if target_case:
+        print(f"goal  {what}: {ratio:.2f}× (≤ {TARGET_RATIO:.2f}×) {'PASS' if ratio <= TARGET_RATIO else 'MISS'}")
+    else:
+        print(f"goal  {what}: MISS (unmeasured: not the target case; this case's ratio is {ratio:.2f}×)")
     return 0
 
 

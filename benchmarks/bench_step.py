@@ -12,10 +12,14 @@ Contenders, on a grid of batch sizes B ∈ {1, 32, 1024, 8192} and team sizes n 
    neighbour gaps ψ± by sorting, in plain numpy: what any numpy simulator of this task computes.
 4. ``bare kernel``: the same physics and sensing as one numba kernel written here (exact arc,
    distance and bearing, ψ± by sorting within each environment) — no observation, reward or
-   metric: the reference of the goal "ours ≥ 60 % of the bare kernel at B = 1024".
+   metric: the reference of the goal "ours ≥ 0.5× the bare kernel at B = 1024, dt = 0.01" (issue 33).
 5. ``mpe2``: ``simple_spread`` (v4 in mpe2 ≥ 1.2, v3 before; the one that ran is printed) with
    N = n continuous agents, at B = 1 (one env per process is all it has).
 6. ``VMAS``: a scenario of n ``DiffDrive`` (unicycle) agents around a landmark, on CPU.
+
+The goals of issue 33 close the run, one PASS/MISS line each, every ratio from this run (a goal
+whose peer is not installed is a MISS, "unmeasured"); the control-period goals time B = 1024,
+n = 5 at dt = 0.01 and 0.05 (full runs only).
 
 Also ``parallel_env()`` at n = 5 against mpe2's ``simple_spread`` parallel env (random actions,
 episodes of 1000 steps, resets included), and the adapter's own cost at B = 1: one
@@ -142,13 +146,13 @@ def best_rates(contenders: dict[str, Any], repeats: int, round_s: float, budget_
 
 
 # ---------------------------------------------------------------------- steppers (shared with the worker)
-def sim_stepper(enclosing_env: Any, B: int, n: int) -> Callable[[], None]:
+def sim_stepper(enclosing_env: Any, B: int, n: int, dt: float = DT) -> Callable[[], None]:
     """One ``BatchSim`` step (physical random actions, defaults otherwise), resetting at the
     time limit. Only the API common to the previous and the current package is used."""
     from enclosing_env.core.config import EnclosingConfig
     from enclosing_env.core.sim import BatchSim
 
-    sim = BatchSim(EnclosingConfig(n_agents=n, dt=DT), B)
+    sim = BatchSim(EnclosingConfig(n_agents=n, dt=dt), B)
     sim.reset(seed=0)
     rng = np.random.default_rng(0)
     c = sim.config
@@ -408,12 +412,12 @@ _KERNELS: dict[bool, Any] = {False: numba.njit(cache=True, nogil=True)(_bare_ste
                              True: numba.njit(cache=True, nogil=True, parallel=True)(_threads_py)}
 
 
-def kernel_stepper(B: int, n: int, parallel: bool) -> Callable[[], None]:
+def kernel_stepper(B: int, n: int, parallel: bool, dt: float = DT) -> Callable[[], None]:
     fn = _KERNELS[parallel]
     state = initial_states(B, n, 0)
     d, bearing, pm, pp = (np.empty((B, n)) for _ in range(4))
     nxt = cycle(random_actions(B, n))
-    return lambda: fn(state, nxt(), DT, d, bearing, pm, pp)
+    return lambda: fn(state, nxt(), dt, d, bearing, pm, pp)
 
 
 # ---------------------------------------------------------------------- peers
@@ -448,7 +452,7 @@ def vmas_available() -> bool:
     return True
 
 
-def vmas_env(B: int, n: int, seed: int = 0) -> Any:
+def vmas_env(B: int, n: int, seed: int = 0, dt: float = DT) -> Any:
     """VMAS with n DiffDrive agents around a landmark at the origin (collisions off: the lightest
     VMAS world with these dynamics)."""
     import torch
@@ -461,7 +465,7 @@ def vmas_env(B: int, n: int, seed: int = 0) -> Any:
         """n unicycles (DiffDrive: forward speed and turn rate) and a target landmark."""
 
         def make_world(self, batch_dim: int, device: Any, **kwargs: Any) -> Any:
-            world = World(batch_dim, device, dt=DT, substeps=1)
+            world = World(batch_dim, device, dt=dt, substeps=1)
             for i in range(n):
                 world.add_agent(Agent(name=f"robot_{i}", collide=False, u_range=[1.0, 1.0],
                                       dynamics=DiffDrive(world)))
@@ -491,10 +495,10 @@ def vmas_env(B: int, n: int, seed: int = 0) -> Any:
                          seed=seed)
 
 
-def vmas_stepper(B: int, n: int) -> Callable[[], None]:
+def vmas_stepper(B: int, n: int, dt: float = DT) -> Callable[[], None]:
     import torch
 
-    env = vmas_env(B, n)
+    env = vmas_env(B, n, dt=dt)
     g = torch.Generator().manual_seed(0)
     pool = [[torch.rand(B, 2, generator=g) * 2 - 1 for _ in range(n)] for _ in range(4)]
     nxt = cycle(pool)
@@ -525,12 +529,24 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line, sep, *body])
 
 
-def goal_line(what: str, value: float | None, target: float, higher: bool, unit: str = "×") -> str:
+def goal_line(what: str, value: float | None, target: float, higher: bool, unit: str = "×",
+              why: str = "") -> str:
+    """One goal as a PASS/MISS line; an unmeasured goal (a peer not installed) is a MISS."""
     if value is None:
-        return f"goal  {what}: not measured"
+        return f"goal  {what}: MISS (unmeasured{': ' + why if why else ''})"
     ok = value >= target if higher else value <= target
     fmt = (lambda v: f"{v:.2f}{unit}") if unit == "×" else (lambda v: f"{v:.1f} {unit}")
     return f"goal  {what}: {fmt(value)} ({'≥' if higher else '≤'} {fmt(target)}) {'PASS' if ok else 'MISS'}"
+
+
+def ratio(rates: dict[str, float], a: str, b: str) -> float | None:
+    """rates[a] / rates[b], None when either was not measured."""
+    return rates[a] / rates[b] if a in rates and b in rates else None
+
+
+#: The control periods of the goal on the physics trace: the finest (one physics step per control
+#: step) and the default (five).
+FINE_DT = 0.01
 
 
 # ---------------------------------------------------------------------- main
@@ -641,7 +657,8 @@ def main(argv: list[str] | None = None) -> int:
                  fmt_rate(prev.get(k)), "—" if k not in prev else f"{1e6 / prev[k]:.1f}",
                  fmt_ratio(rates[k], prev.get(k))] for k, label in kinds.items()]
         rows.append([f"mpe2 {mpe[1] if mpe else 'simple_spread'} (N=5, continuous)",
-                     fmt_rate(rates.get("mpe2")), f"{us['mpe2']:.1f}" if "mpe2" in us else "MISSING", "", "", ""])
+                     fmt_rate(rates.get("mpe2")), f"{us['mpe2']:.1f}" if "mpe2" in us else "peer not installed",
+                     "", "", ""])
         print(table(["environment", "steps/s", "µs/step", f"at {args.previous}", "µs/step", "speed-up"], rows))
         pz_ratio = rates["penv"] / rates["mpe2"] if "mpe2" in rates else None
         if pz_ratio is not None:
@@ -690,8 +707,10 @@ def main(argv: list[str] | None = None) -> int:
                        fmt_rate(a["kernel"]), fmt_ratio(a["ours"], a["kernel"])]
                 if threads is not None:
                     row += [fmt_rate(a.get(f"ours {threads}T")), fmt_rate(a.get(f"kernel {threads}T"))]
-                row += [fmt_rate(a.get("vmas")), fmt_ratio(a["ours"], a.get("vmas")),
-                        fmt_rate(a.get("mpe2")), fmt_ratio(a["ours"], a.get("mpe2"))]
+                absent = "peer not installed"
+                row += [fmt_rate(a.get("vmas")) if has_vmas else absent, fmt_ratio(a["ours"], a.get("vmas")),
+                        fmt_rate(a.get("mpe2")) if mpe is not None or B > 1 else absent,
+                        fmt_ratio(a["ours"], a.get("mpe2"))]
                 rows.append(row)
                 for c in cont.values():
                     c.close()
@@ -709,21 +728,41 @@ def main(argv: list[str] | None = None) -> int:
             notes.append(f"cells left out (B·n > --max-agents {args.max_agents:,}): {', '.join(skipped_cells)}")
         out["skipped_cells"] = skipped_cells
 
-        # 3. the goals (issue 15)
+        # 3. the control period at B = 1024, n = 5: ours at dt = 0.01 and 0.05 (the physics
+        # trace: five instants a step), the bare kernel and VMAS at dt = 0.01, in one comparison
+        Bc, nc = 1024, 5
+        period: dict[str, float] = {}
+        if Bc * nc <= args.max_agents and not quick:
+            cont = {"ours dt=0.01": Local(sim_stepper(enclosing_env, Bc, nc, FINE_DT)),
+                    f"ours dt={DT:g}": Local(sim_stepper(enclosing_env, Bc, nc, DT)),
+                    "kernel dt=0.01": Local(kernel_stepper(Bc, nc, parallel=False, dt=FINE_DT))}
+            if has_vmas:
+                cont["vmas dt=0.01"] = Local(vmas_stepper(Bc, nc, FINE_DT))
+            rates, _ = best_rates(cont, repeats, round_s, budget_s)
+            period = {k: v * Bc * nc for k, v in rates.items()}
+            print(f"\nB = {Bc}, n = {nc}: agent-steps/s by control period (physics step 0.01 s)")
+            print(table(["contender", "agent-steps/s"], [[k, fmt_rate(v)] for k, v in period.items()]
+                        + [["VMAS dt=0.01", "peer not installed"]] * (not has_vmas)))
+        out["control_period"] = period
+
+        # 4. the goals (issue 33), every ratio from this run
         print()
+        no_mpe2 = "" if mpe is not None else "mpe2 peer not installed"
+        no_vmas = "" if has_vmas else "vmas peer not installed"
+        print(goal_line("parallel_env() / mpe2 simple_spread, n = 5", pz_ratio, 20.0, True, why=no_mpe2))
         g5 = out["grid"].get(5, {})
-        print(goal_line("parallel_env() / mpe2 simple_spread, n = 5", pz_ratio, 15.0, True))
         b1 = g5.get(1)
-        print(goal_line("BatchSim.step at B = 1, n = 5", b1 and b1["us_per_step_ours"], 10.0, False, "µs"))
-        b1024 = g5.get(1024)
-        if b1024 is not None:
-            a = b1024["agent_steps_per_s"]
-            print(goal_line("B = 1024, n = 5: ours / bare kernel (one thread)", a["ours"] / a["kernel"], 0.60, True))
-            print(goal_line("B = 1024, n = 5: ours / VMAS", a["ours"] / a["vmas"] if "vmas" in a else None, 3.0, True))
-        b8192 = g5.get(8192)
-        if b8192 is not None:
-            a = b8192["agent_steps_per_s"]
-            print(goal_line("B = 8192, n = 5: ours / VMAS", a["ours"] / a["vmas"] if "vmas" in a else None, 1.5, True))
+        print(goal_line("BatchSim.step at B = 1, n = 5 / the plain numpy step",
+                        b1 and ratio(b1["agent_steps_per_s"], "ours", "floor"), 3.0, True,
+                        why="" if b1 else "the cell B = 1, n = 5 was not run"))
+        skipped = "" if period else "the B = 1024 control-period cells were not run (--quick or --max-agents)"
+        print(goal_line("B = 1024, n = 5, dt = 0.01: ours / bare kernel (one thread)",
+                        ratio(period, "ours dt=0.01", "kernel dt=0.01"), 0.5, True, why=skipped))
+        print(goal_line("B = 1024, n = 5, dt = 0.01: ours / VMAS", ratio(period, "ours dt=0.01", "vmas dt=0.01"),
+                        3.0, True, why=skipped or no_vmas))
+        print(goal_line(f"B = 1024, n = 5: agent-steps/s at dt = {DT:g} / at dt = 0.01",
+                        ratio(period, f"ours dt={DT:g}", "ours dt=0.01"), 0.75, True, why=skipped))
+        print("goal  1,000 hybrid episodes of 60 s at dt = 0.01: see benchmarks/bench_eval.py")
     finally:
         if worker is not None:
             worker.close()
