@@ -22,7 +22,6 @@ modified in place: the new ``SimState`` shares unchanged arrays with the old one
 from __future__ import annotations
 
 import dataclasses
-import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -33,6 +32,7 @@ from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
 from .jit import inline, kernel, pick, prange, threads
 from .metrics import (
+    _ALL_PAIRS_MAX_N,
     TeamInputs,
     TeamMetrics,
     TeamParams,
@@ -406,25 +406,109 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
                nobody: np.ndarray) -> float:
     """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
     then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
-    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
-    n = q0.shape[0]
-    md = np.inf
-    for j in range(p["k"]):
+    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance.
+
+    The same figures as the dense trace, with less work: a flag is decided on the squared
+    distance unless that is within round-off of a threshold (``_range_flag_sq``), and the
+    pairs that cannot be the closest at any instant of the step skip the sub-instants
+    (``_sub_instant_minima``)."""
+    n, k = q0.shape[0], p["k"]
+    two_r, r0 = 2.0 * p["R"], p["r0"]
+    for j in range(k):
         pos = tr.pos[j, b]
         for i in range(n):
-            if j == p["k"] - 1:
+            if j == k - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
             else:
                 x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
                 pos[i, 0], pos[i, 1] = x, y
-            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"]), p["R"], p["r0"])
+            in_d0, in_rng = _range_flag_sq(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"], two_r, r0, p["R"])
             tr.in_d0[j, b, i] = in_d0
             tr.in_z0[j, b, i] = in_d0 and not in_rng
-        mj = _min_distance_row(pos, nobody, False)
-        tr.md[j, b] = mj
-        if mj < md or mj != mj:
-            md = mj
+    end = _min_distance_row(tr.pos[k - 1, b], nobody, False)
+    tr.md[k - 1, b] = end
+    md = end
+    if k > 1:
+        if n <= _ALL_PAIRS_MAX_N:
+            _sub_instant_minima(tr.pos[:, b], applied, p["dt"], tr.md[:, b])
+        else:  # large teams: the x-sorted sweep of every instant (near n log n already)
+            for j in range(k - 1):
+                tr.md[j, b] = _min_distance_row(tr.pos[j, b], nobody, False)
+        for j in range(k - 1):
+            mj = tr.md[j, b]
+            if mj < md or mj != mj:
+                md = mj
     return md
+
+
+#: Margins of the trace's exact shortcuts: far above the ~1e-15 relative round-off of a squared
+#: distance or of an arc's position, far below any figure (the shortcut falls back to the full
+#: computation inside them).
+_REL_MARGIN = 1e-12
+_ABS_MARGIN = 1e-9  # m
+
+
+@inline
+def _range_flag_sq(dx: float, dy: float, two_r: float, r0: float, R: float) -> tuple[bool, bool]:
+    """``_range_flag(hypot(dx, dy), R, r0)``, from dx² + dy² where that is clear of both
+    thresholds by the relative margin (hypot is correctly rounded to within an ulp, the square
+    to a few): the same flags, hypot only within round-off of 2R or r0 (or where the square
+    under- or overflows)."""
+    d2 = dx * dx + dy * dy
+    if d2 > 1e-280 and d2 < 1e280:
+        a, c = two_r * two_r, r0 * r0
+        if abs(d2 - a) > _REL_MARGIN * a and abs(d2 - c) > _REL_MARGIN * c:
+            in_d0 = d2 < a
+            return in_d0, in_d0 and d2 > c
+    return _range_flag(np.hypot(dx, dy), R, r0)
+
+
+@inline
+def _sub_instant_minima(pos: np.ndarray, applied: np.ndarray, dt: float, md: np.ndarray) -> None:
+    """md[j] for the sub-instants j < k − 1 of one environment (pos (k, n, 2); md[k − 1], the
+    end instant's, is given), equal to the dense minimum over every pair.
+
+    Broad phase: over the step, robot i moves at most s_i = |v_i|·dt (its arc's length), so a
+    pair at d_end apart at the end is between d_end − s_i − s_l and d_end + s_i + s_l apart at
+    every instant. U, the least upper bound over pairs, bounds every instant's minimum; a pair
+    whose lower bound exceeds U is never the closest and skips the sub-instants. The others
+    fold in with the dense fold's rule (hypot where the square is within round-off of the
+    best so far), so each md[j] is the same hypot, the same bits."""
+    k, n = pos.shape[0], pos.shape[1]
+    end = pos[k - 1]
+    upper = np.inf
+    for i in range(n):
+        si = abs(applied[i, 0]) * dt
+        for l in range(i + 1, n):
+            dx, dy = end[l, 0] - end[i, 0], end[l, 1] - end[i, 1]
+            u = np.sqrt(dx * dx + dy * dy) + si + abs(applied[l, 0]) * dt
+            if u < upper:
+                upper = u
+    upper += _REL_MARGIN * upper + _ABS_MARGIN
+    for j in range(k - 1):
+        md[j] = np.inf
+    for i in range(n):
+        si = abs(applied[i, 0]) * dt
+        for l in range(i + 1, n):
+            dx, dy = end[l, 0] - end[i, 0], end[l, 1] - end[i, 1]
+            if np.sqrt(dx * dx + dy * dy) - si - abs(applied[l, 0]) * dt > upper:
+                continue  # never the closest pair: no sub-samples
+            for j in range(k - 1):
+                md[j] = _pair_min_fold(pos[j, l, 0] - pos[j, i, 0], pos[j, l, 1] - pos[j, i, 1], md[j])
+
+
+@inline
+def _pair_min_fold(dx: float, dy: float, best: float) -> float:
+    """min(best, hypot(dx, dy)), hypot evaluated only where dx² + dy² is within round-off of
+    best² (a smaller hypot has a smaller square, to a few ulps) or the square under- or
+    overflows (``metrics._pair_min_update``'s rule, without its running square)."""
+    d2 = dx * dx + dy * dy
+    if d2 <= best * best * (1.0 + _REL_MARGIN) or not (d2 > 1e-280 and d2 < 1e280):
+        h = np.hypot(dx, dy)
+        if h < best or h != h:
+            if best == best:
+                best = h
+    return best
 
 
 @inline
