@@ -134,3 +134,39 @@ def test_check_actions_is_the_one_action_check():
         check_actions(given, (3, 2), view=(1, 3, 2))
     with pytest.raises(ValueError, match=r"action for robot_0 has shape \(3,\); expected \(2,\)"):
         check_actions(np.zeros(3), (2,), what="action for robot_0", axes=())
+
+
+@pytest.mark.parametrize("world", [{}, {"sensor_noise": {"d": 0.01}}])
+def test_a_non_finite_action_is_refused_whatever_path_checks_it(world):
+    """In the ideal world the fused kernel counts the non-finite actions of a float64 array
+    (``core.step.NonFiniteActions``); the error is the full check's, and nothing changes."""
+    sim = BatchSim(EnclosingConfig(**world), 3)
+    sim.reset(seed=0)
+    assert sim.plan.fused == (not world)
+    before, now = sim.world, sim.last_obs
+    for bad, where in ((np.nan, "env 2, robot 4 [(]omega[)]"), (np.inf, "env 2, robot 4 [(]omega[)]")):
+        a = np.ones((3, 5, 2))
+        a[2, 4, 1] = bad
+        with pytest.raises(ValueError, match=f"not finite: {bad} for {where}"):
+            sim.step(a)
+        assert sim.world is before and sim.last_obs is now and sim.steps == 0
+    sim.step(np.ones((3, 5, 2)))
+    assert sim.steps == 1
+
+
+def test_the_fused_step_counts_the_callers_clipped_robots_as_the_staged_step():
+    from enclosing_env.core import step as core_step
+
+    config = EnclosingConfig()
+    sim = BatchSim(config, 4)
+    sim.reset(seed=2)
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-1.5, 1.5, (4, 5, 2)) * [config.v_max, config.omega_max]
+    pre = rng.random((4, 5)) < 0.5
+    fused, r1 = core_step.step(config, sim.world, a, sim.plan, pre)
+    staged, r2 = core_step.staged_step(config, sim.world, a, sim.plan, pre)
+    np.testing.assert_array_equal(r1.clipped, r2.clipped)
+    np.testing.assert_array_equal(fused.clip_count, staged.clip_count)
+    again, _ = core_step.step(config, fused, a, sim.plan, pre)
+    np.testing.assert_array_equal(again.clip_count, fused.clip_count + r1.clipped)
+    assert (again.clip_count == 2).any()

@@ -22,6 +22,8 @@ from .state import PhysicsTrace, SimState, StepResult
 from .step import Instant
 from .streams import SPLITS, root_entropy
 
+_F64 = np.dtype(np.float64)
+
 __all__ = ["BatchSim", "PhysicsTrace", "SimState", "StepResult", "check_actions", "check_seed"]
 
 
@@ -105,6 +107,7 @@ class BatchSim:
         self.plan = core_step.make_plan(config)
         self._root: int | None = None
         self.n_steps = self.plan.n_steps
+        self._action_shape = (self.B, self.n, 2)
         self.world: SimState | None = None
         self._now: Instant | StepResult | None = None  # what the last reset or step gave
 
@@ -161,13 +164,21 @@ class BatchSim:
             raise RuntimeError("call reset() before step()")
         if self.world.steps >= self.n_steps:
             raise RuntimeError("the episode has ended (time limit): call reset()")
-        a = actions if validated else self.check_actions(actions)
-        if self.threads is None:
-            self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
-        else:
-            with using_threads(self.threads):
-                self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
-        self._now = res
+        # A float64 array of the right shape in the ideal world: the fused kernel checks the
+        # finiteness itself (one pass less); anything else gets the full check first.
+        checked = validated or not (self.plan.fused and type(actions) is np.ndarray and actions.dtype is _F64
+                                    and actions.shape == self._action_shape)
+        a = actions if validated or not checked else self.check_actions(actions)
+        try:
+            if self.threads is None:
+                world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped, checked)
+            else:
+                with using_threads(self.threads):
+                    world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped, checked)
+        except core_step.NonFiniteActions:
+            self.check_actions(actions)  # raises the ValueError naming the env and the robot
+            raise
+        self.world, self._now = world, res
         return res
 
     # ------------------------------------------------------------------ views

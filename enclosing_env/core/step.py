@@ -217,15 +217,18 @@ def reset(config: EnclosingConfig, root: Root, episodes: np.ndarray,
 
 # ---------------------------------------------------------------------- step
 def step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
-         pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+         pre_clipped: np.ndarray | None = None, checked: bool = True) -> tuple[SimState, StepResult]:
     """Advance every environment by one control period dt (see the module docstring).
 
     ``plan``: the config's ``make_plan`` (made here if None). ``pre_clipped`` (B, n): robots
     whose action the caller clipped before scaling, counted with the saturations.
+    ``checked=False``: the actions are a (B, n, 2) float64 array not yet checked for finiteness;
+    the fused kernel counts the non-finite ones and ``NonFiniteActions`` is raised (nothing
+    returned, nothing changed) if any (only in the ideal world: the caller checks otherwise).
     The ideal world runs the fused kernel, every other the staged path (``staged_step``)."""
     P = _plan_for(config, plan)
     if P.fused:
-        return _step_fused(config, P, state, actions, pre_clipped)
+        return _step_fused(config, P, state, actions, pre_clipped, checked)
     return staged_step(config, state, actions, P, pre_clipped)
 
 
@@ -358,7 +361,7 @@ class Packed(NamedTuple):
 
     planes_f: np.ndarray        # (F_PLANES + 1 + 12, B, n): the sense floats, the reward, the components
     planes_b: np.ndarray        # (1 + B_PLANES + 2k, B, n): clipped, the sense booleans, trace D0, trace Z0
-    sense_i: np.ndarray         # (I_PLANES, B, n)
+    sense_i: np.ndarray         # (I_PLANES + 1, B, n): the sense indices, then the new saturation counts
     robots: np.ndarray          # (B, n, 3)
     applied: np.ndarray         # (B, n, 2)
     trace_pos: np.ndarray       # (k, B, n, 2)
@@ -370,12 +373,14 @@ class Packed(NamedTuple):
 _PACKED_BATCH_AXIS = Packed(1, 1, 1, 0, 0, 1, 1, 1, 0)
 _REWARD_PLANE = F_PLANES           # planes_f: the reward after the sense floats, then the components
 _CLIPPED_PLANE = 0                 # planes_b: clipped first, then the sense booleans, then the trace flags
+_COUNT_PLANE = I_PLANES            # sense_i: the saturation counts after the sense indices
 
 
 def _unpack(pk: Packed, k: int) -> FusedOutputs:
     """The named outputs, as views of the packed arrays (the one place that maps one to the other)."""
     f, b = pk.planes_f, pk.planes_b
-    return FusedOutputs(pk.robots, pk.applied, b[_CLIPPED_PLANE], f[:F_PLANES], b[1:1 + B_PLANES], pk.sense_i,
+    return FusedOutputs(pk.robots, pk.applied, b[_CLIPPED_PLANE], f[:F_PLANES], b[1:1 + B_PLANES],
+                        pk.sense_i[:I_PLANES],
                         f[_REWARD_PLANE], f[_REWARD_PLANE + 1:], pk.trace_pos, b[1 + B_PLANES:1 + B_PLANES + k],
                         b[1 + B_PLANES + k:], pk.env_f[:k], pk.env_f[k:], pk.team_b, pk.obs)
 
@@ -524,13 +529,21 @@ def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> 
 
 
 @kernel
-def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compiled
+def _fused_kernel(inputs, counts, params, weights, outputs):  # pragma: no cover - compiled
     """The ideal world's step for every environment: ``FusedInputs`` and ``Packed`` (as
-    plain tuples: numba unboxes those faster than named ones), ``FUSED_PARAMS`` and the reward
-    weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
-    the row functions whole only once per call (see ``sensing._sense_envs``)."""
+    plain tuples: numba unboxes those faster than named ones), ``counts`` = (the saturation
+    counts so far (B, n), the robots the caller clipped (B, n), or (1, 0): none),
+    ``FUSED_PARAMS`` and the reward weights; the stages of ``staged_step``. Records of many
+    arrays are used here and passed to the row functions whole only once per call (see
+    ``sensing._sense_envs``). Returns the number of non-finite actions (their results are
+    meaningless: the caller refuses them)."""
     x, p = FusedInputs(*inputs), params[0]
-    out = _unpack_compiled(Packed(*outputs), p["k"])
+    counts_in, pre = counts
+    has_pre = pre.shape[1] > 0
+    nonfinite = 0
+    pk = Packed(*outputs)
+    out = _unpack_compiled(pk, p["k"])
+    counts_out = pk.sense_i[_COUNT_PLANE]
     sense_p = SenseParams(p["R"], p["r0"], p["sensing_radius"], p["nearest"], p["neighbours"])
     team_p = TeamParams(p["n_agents"], p["tol"], p["tol_fine"])
     reward_p = RewardParams(p["n_agents"], p["R"], p["r0"], p["closing_scale"], p["speed_ref"])
@@ -544,8 +557,12 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
         for i in range(n):
             bound = x.bounds[pick(b, own_bounds), pick(i, own_bounds)]
             a = x.actions[b, i]
+            if not (np.isfinite(a[0]) and np.isfinite(a[1])):
+                nonfinite += 1
             v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
+            hit = hit or (has_pre and pre[b, i])
             applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
+            counts_out[b, i] = counts_in[b, i] + (1 if hit else 0)
             q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p["dt"])
         # 4. the physics trace (its minimum distance is the team's)
         out.team_f[3, b] = _trace_row(q0, q, applied, p, tr, b, nobody[0])
@@ -578,6 +595,7 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
                                  r.nearest_bearing[b, i]))
             _extra_columns(o, p, (1.0 if r.nearest[b, i] else 0.0, r.nearest_dist[b, i], r.nearest_bearing[b, i]),
                            (r.ahead_dist[b, i], r.ahead_bearing[b, i], r.behind_dist[b, i], r.behind_bearing[b, i]))
+    return nonfinite
 
 
 def _fused_eligible(config: EnclosingConfig) -> bool:
@@ -588,28 +606,35 @@ def _fused_eligible(config: EnclosingConfig) -> bool:
 
 
 def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray,
-                pre_clipped: np.ndarray | None) -> tuple[SimState, StepResult]:
+                pre_clipped: np.ndarray | None, checked: bool = True) -> tuple[SimState, StepResult]:
     B, n = state.alive.shape
     x = FusedInputs(state.robots, a, P.bound3 if state.bounds is None else state.bounds, state.last_d)
+    counts = (state.clip_count, _NO_PRE if pre_clipped is None else pre_clipped)
     T = threads()
     if T > 1 and B >= _MIN_SLICE * T:
-        out = _packed_sliced(P, x, T)
+        out, nonfinite = _packed_sliced(P, x, T, counts)
     else:
-        out = run_packed(P, x)
+        out, nonfinite = run_packed(P, x, counts=counts)
+    if nonfinite and not checked:
+        raise NonFiniteActions(f"{nonfinite} action(s) not finite")
     clipped = out.planes_b[_CLIPPED_PLANE]
-    if pre_clipped is not None:  # the step's own fresh mask: merged in place
-        np.logical_or(clipped, pre_clipped, out=clipped)
     s = state.steps + 1
     state = state.evolve(robots=out.robots, steps=s, last_d=out.planes_f[_D_PLANE],
-                         clip_count=state.clip_count + clipped)
+                         clip_count=out.sense_i[_COUNT_PLANE])
     truncated = (np.ones if s >= P.n_steps else np.zeros)(B, dtype=bool)
     nobody_failed, _, _ = _ideal_trace(P, B, n)
     # The records over the kernel's rows (measurements, metrics, trace, components) are built
     # on first use: a caller that reads only the observation and the reward never pays for them.
     return state, StepResult.lazy(_fused_records, (P, out), obs=out.obs, reward=out.planes_f[_REWARD_PLANE],
-                                  clipped=clipped,
-                                  truncated=truncated, terminated=nobody_failed, alive=state.alive,
+                                  clipped=clipped, truncated=truncated, terminated=nobody_failed, alive=state.alive,
                                   target=state.target.pos)
+
+
+class NonFiniteActions(ValueError):
+    """``step(..., checked=False)`` was given a non-finite action (the caller words the error)."""
+
+
+_NO_PRE = np.zeros((1, 0), dtype=np.bool_)  # counts' "nobody was clipped by the caller"
 
 
 #: d_i0's plane among the sense rows' floats (``SenseRows`` field order).
@@ -641,42 +666,53 @@ def _packed_outputs(P: Plan, B: int, n: int) -> Packed:
     what it returns is the caller's to keep)."""
     k = P.k
     return Packed(np.empty((F_PLANES + 1 + N_COMPONENTS, B, n)), np.empty((1 + B_PLANES + 2 * k, B, n), dtype=np.bool_),
-                  np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n, 3)), np.empty((B, n, 2)),
+                  np.empty((I_PLANES + 1, B, n), dtype=np.int64), np.empty((B, n, 3)), np.empty((B, n, 2)),
                   np.empty((k, B, n, 2)), np.empty((k + 4, B)), np.empty((3, B), dtype=np.bool_),
                   np.empty((B, n, P.layout.dim), dtype=np.float32))
 
 
-def run_packed(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> Packed:
-    """The fused kernel on ``x`` into fresh outputs (``params``: ``P.params`` unless given)."""
+def run_packed(P: Plan, x: FusedInputs, params: np.ndarray | None = None,
+               counts: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Packed, int]:
+    """The fused kernel on ``x`` into fresh outputs, and the number of non-finite actions.
+    ``params``: ``P.params`` unless given; ``counts``: (saturation counts so far, the caller's
+    clipped mask or ``_NO_PRE``), zero counts if None."""
     B, n = x.robots.shape[0], x.robots.shape[1]
     out = _packed_outputs(P, B, n)
-    _fused_kernel(tuple(x), P.params if params is None else params, P.weights, tuple(out))
-    return out
+    if counts is None:
+        counts = (np.zeros((B, n), dtype=np.int64), _NO_PRE)
+    nonfinite = _fused_kernel(tuple(x), counts, P.params if params is None else params, P.weights, tuple(out))
+    return out, nonfinite
 
 
 def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
     """``run_packed``'s outputs by name."""
-    return _unpack(run_packed(P, x, params), P.k)
+    return _unpack(run_packed(P, x, params)[0], P.k)
 
 
-def _packed_sliced(P: Plan, x: FusedInputs, T: int) -> Packed:
+def _packed_sliced(P: Plan, x: FusedInputs, T: int,
+                   counts: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Packed, int]:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
     B = x.robots.shape[0]
     cuts = [B * t // T for t in range(T + 1)]
     own_bounds = x.bounds.shape[0] == B
+    if counts is None:
+        counts = (np.zeros((B, x.robots.shape[1]), dtype=np.int64), _NO_PRE)
+    given, pre = counts
 
-    def run(lo: int, hi: int) -> Packed:
+    def run(lo: int, hi: int) -> tuple[Packed, int]:
         return run_packed(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
-                                         x.last_d[lo:hi]))
+                                         x.last_d[lo:hi]),
+                          counts=(given[lo:hi], pre if pre.shape[1] == 0 else pre[lo:hi]))
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
-    return Packed._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_PACKED_BATCH_AXIS))
+    joined = Packed._make(np.concatenate([p[0][j] for p in parts], axis=ax) for j, ax in enumerate(_PACKED_BATCH_AXIS))
+    return joined, sum(p[1] for p in parts)
 
 
 def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
     """``_packed_sliced``'s outputs by name."""
-    return _unpack(_packed_sliced(P, x, T), P.k)
+    return _unpack(_packed_sliced(P, x, T)[0], P.k)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
