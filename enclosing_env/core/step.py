@@ -417,16 +417,27 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
     distance unless that is within round-off of a threshold (``_range_flag_sq``), and the
     pairs that cannot be the closest at any instant of the step skip the sub-instants
     (``_sub_instant_minima``)."""
-    n, k = q0.shape[0], p["k"]
+    n, k, h = q0.shape[0], p["k"], p["h"]
     two_r, r0 = 2.0 * p["R"], p["r0"]
-    for j in range(k):
-        pos = tr.pos[j, b]
-        for i in range(n):
+    for i in range(n):
+        v = applied[i, 0]
+        # The arc at τ = j·h (eq. (1), ``_arc``): chord v·τ·sinc(jφ) along θ0 + jφ, φ = ω·h/2,
+        # with e^{ijφ} and e^{i(θ0 + jφ)} by rotations: four sin/cos per robot for the k − 1
+        # sub-instants instead of three each (the same positions to a few ulps).
+        phi = 0.5 * h * applied[i, 1]
+        cf, sf = np.cos(phi), np.sin(phi)
+        c0, s0 = np.cos(q0[i, 2]), np.sin(q0[i, 2])
+        cj, sj = 1.0, 0.0
+        for j in range(k):
+            pos = tr.pos[j, b]
             if j == k - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
             else:
-                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
-                pos[i, 0], pos[i, 1] = x, y
+                cj, sj = cj * cf - sj * sf, sj * cf + cj * sf
+                tau = float(j + 1) * h
+                chord = v * tau * (sj / ((j + 1) * phi) if phi != 0.0 else 1.0)
+                pos[i, 0] = q0[i, 0] + chord * (c0 * cj - s0 * sj)
+                pos[i, 1] = q0[i, 1] + chord * (s0 * cj + c0 * sj)
             in_d0, in_rng = _range_flag_sq(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"], two_r, r0, p["R"])
             tr.in_d0[j, b, i] = in_d0
             tr.in_z0[j, b, i] = in_d0 and not in_rng
