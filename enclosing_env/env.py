@@ -302,8 +302,13 @@ class EnclosingParallelEnv(ParallelEnv):
             comps = [dict.fromkeys(REWARD_COMPONENTS, 0.0) for _ in range(self._n)]
         else:
             clipped = res.clipped[0].tolist()
-            record = _record_maker(tuple(res.components))
-            comps = list(map(record, *[v[0].tolist() for v in res.components.values()]))
+            components = res.components
+            record = _record_maker(tuple(components))
+            stack = getattr(components, "stack", None)  # (12, B, n) in the keys' order, unless edited
+            if stack is not None:
+                comps = [record(*row) for row in stack[:, 0].T.tolist()]  # one conversion, not twelve
+            else:
+                comps = list(map(record, *[v[0].tolist() for v in components.values()]))
         out = {
             a: {"y_e": y, "theta_e": th, "psi_minus": p_m, "psi_plus": p_p, "in_range": i_r,
                 "has_neighbour": h_n, "reward_components": comp, "action_clipped": cl, "clip_count": c_c,
