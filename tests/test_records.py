@@ -91,3 +91,20 @@ def test_a_lazy_step_result_is_the_built_one():
         np.testing.assert_array_equal(other.measurements.sep.psi_minus, fresh.measurements.sep.psi_minus)
     with pytest.raises(AttributeError, match="no attribute 'bogus'"):
         fresh.bogus  # noqa: B018
+
+
+def test_a_step_never_writes_into_what_an_earlier_step_returned():
+    """The fused step's outputs are fresh arrays each step (packed, not reused): a result kept
+    by the caller stays as it was."""
+    sim = BatchSim(EnclosingConfig(), 1)
+    sim.reset(seed=0)
+    first = sim.step(np.full((1, 5, 2), 0.5))
+    kept = {"obs": first.obs.copy(), "reward": first.reward.copy(), "robots": sim.state.copy()}
+    state = sim.world
+    m = first.measurements
+    d = m.d.copy()
+    sim.step(np.full((1, 5, 2), -0.5))
+    np.testing.assert_array_equal(first.obs, kept["obs"])
+    np.testing.assert_array_equal(first.reward, kept["reward"])
+    np.testing.assert_array_equal(state.robots, kept["robots"])
+    np.testing.assert_array_equal(m.d, d)
