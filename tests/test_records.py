@@ -73,6 +73,7 @@ def test_a_lazy_step_result_is_the_built_one():
     res = sim.step(a)
     assert "measurements" not in res.__dict__  # not built yet: the fused step ran
     assert res.goal is res.measurements is res.observed and res.goal is sim.goal  # defaulted fields too
+    assert "trace" not in res.__dict__ and "team" not in res.__dict__  # each record on its own first read
     _, staged = core_step.staged_step(sim.config, world, a, sim.plan)
     for f in dataclasses.fields(StepResult):
         x, y = getattr(res, f.name), getattr(staged, f.name)

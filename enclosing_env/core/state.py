@@ -131,29 +131,24 @@ class StepResult:
     goal: Measurements | None = None        # the truth that judges the team (see below)
 
     @classmethod
-    def lazy(cls, build: Callable[..., dict[str, Any]], args: tuple, **given: Any) -> StepResult:
-        """A result with the fields ``given`` now and the others from ``build(*args)`` (a dict of
-        the missing fields), run on the first read of any of them: the same object once built
-        (equality, ``repr``, ``replace``, pickling and copies read the fields)."""
+    def lazy(cls, builders: dict[str, Callable[..., dict[str, Any]]], args: tuple, **given: Any) -> StepResult:
+        """A result with the fields ``given`` now and each other field from its builder,
+        ``builders[name](*args)`` (a dict of that field and the others it builds), run on the
+        first read of the field: the same object once built (equality, ``repr``, ``replace``,
+        pickling and copies read the fields)."""
         obj = object.__new__(cls)
         object.__setattr__(obj, "__dict__", given)
-        given[_PENDING] = (build, args)
+        given[_PENDING] = (builders, args)
         return obj
 
-    def __getattr__(self, name: str) -> Any:
-        # Only reached for a name missing from the instance: a field still to be built, or none.
-        d = self.__dict__
-        pending = d.get(_PENDING)
-        if pending is None or name not in _LAZY_FIELDS:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self._build()
-        return d[name]
-
     def _build(self) -> None:
+        """Every field still to be built."""
         d = self.__dict__
-        pending = d.pop(_PENDING, None)
-        if pending is not None:
-            d.update(pending[0](*pending[1]))
+        if _PENDING in d:
+            for name in _FIELDS:
+                if name not in d:
+                    getattr(self, name)
+            del d[_PENDING]
 
     def __getstate__(self) -> dict[str, Any]:
         self._build()
@@ -161,9 +156,30 @@ class StepResult:
 
 
 _PENDING = "_pending"
-_LAZY_FIELDS = frozenset(f.name for f in fields(StepResult))
-# A field's default is also a class attribute, which would answer for a field still to be built
-# (``__getattr__`` only runs when the lookup fails); __init__ keeps its own copy of the defaults.
-for _f in fields(StepResult):
-    if hasattr(StepResult, _f.name):
-        delattr(StepResult, _f.name)
+_FIELDS = tuple(f.name for f in fields(StepResult))
+
+
+class _Lazy:
+    """A field of ``StepResult.lazy``'s results: a non-data descriptor, so the instance's own
+    value, once there, is found first (at dict speed); before, the first read builds it."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: StepResult | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        d = obj.__dict__
+        pending = d.get(_PENDING)
+        if pending is None:
+            raise AttributeError(f"'StepResult' object has no attribute {self.name!r}")
+        d.update(pending[0][self.name](*pending[1]))
+        return d[self.name]
+
+
+# The class attributes of the fields (a default's value otherwise, which would answer for a
+# field still to be built); __init__ keeps its own copy of the defaults.
+for _name in _FIELDS:
+    setattr(StepResult, _name, _Lazy(_name))

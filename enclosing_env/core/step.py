@@ -636,7 +636,7 @@ def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray
     nobody_failed, _, _ = _ideal_trace(P, B, n)
     # The records over the kernel's rows (measurements, metrics, trace, components) are built
     # on first use: a caller that reads only the observation and the reward never pays for them.
-    return state, StepResult.lazy(_fused_records, (P, out), obs=out.obs, reward=out.planes_f[_REWARD_PLANE],
+    return state, StepResult.lazy(_FUSED_BUILDERS, (P, out), obs=out.obs, reward=out.planes_f[_REWARD_PLANE],
                                   clipped=clipped, truncated=truncated, terminated=nobody_failed, alive=state.alive,
                                   target=state.target.pos)
 
@@ -652,20 +652,37 @@ _NO_PRE = np.zeros((1, 0), dtype=np.bool_)  # counts' "nobody was clipped by the
 _D_PLANE = SenseRows._fields.index("d")
 
 
-def _fused_records(P: Plan, pk: Packed) -> dict[str, Any]:
-    """The fused step's lazily built ``StepResult`` fields: records over the kernel's rows (views
-    of ``Packed`` taken directly: ``_unpack`` gives the same arrays)."""
-    f, bo, k = pk.planes_f, pk.planes_b, P.k
-    B, n = pk.robots.shape[0], pk.robots.shape[1]
-    m = measurements_from_planes(f, bo[1:1 + B_PLANES], pk.sense_i, P.nearest, P.neighbours)
-    _, everyone, target = _ideal_trace(P, B, n)
-    ef = pk.env_f
-    trace = PhysicsTrace.of(pk.trace_pos, target, everyone, everyone, bo[1 + B_PLANES:1 + B_PLANES + k],
-                            bo[1 + B_PLANES + k:], ef[:k])
-    tb = pk.team_b
-    tm = TeamMetrics.of(ef[k], ef[k + 1], ef[k + 2], tb[0], tb[1], tb[2], ef[k + 3])
-    return {"components": Components(f[_REWARD_PLANE + 1:]), "team": tm, "measurements": m,
-            "physical_actions": pk.applied, "observed": m, "trace": trace, "goal": m}
+def _fused_measurements(P: Plan, pk: Packed) -> dict[str, Any]:
+    """The fused step's lazily built ``StepResult`` fields, by group: records over the kernel's
+    rows (views of ``Packed`` taken directly: ``_unpack`` gives the same arrays)."""
+    m = measurements_from_planes(pk.planes_f, pk.planes_b[1:1 + B_PLANES], pk.sense_i, P.nearest, P.neighbours)
+    return {"measurements": m, "observed": m, "goal": m}
+
+
+def _fused_team(P: Plan, pk: Packed) -> dict[str, Any]:
+    ef, tb, k = pk.env_f, pk.team_b, P.k
+    return {"team": TeamMetrics.of(ef[k], ef[k + 1], ef[k + 2], tb[0], tb[1], tb[2], ef[k + 3])}
+
+
+def _fused_trace(P: Plan, pk: Packed) -> dict[str, Any]:
+    bo, k = pk.planes_b, P.k
+    _, everyone, target = _ideal_trace(P, pk.robots.shape[0], pk.robots.shape[1])
+    return {"trace": PhysicsTrace.of(pk.trace_pos, target, everyone, everyone, bo[1 + B_PLANES:1 + B_PLANES + k],
+                                     bo[1 + B_PLANES + k:], pk.env_f[:k])}
+
+
+def _fused_components(P: Plan, pk: Packed) -> dict[str, Any]:
+    return {"components": Components(pk.planes_f[_REWARD_PLANE + 1:])}
+
+
+def _fused_applied(P: Plan, pk: Packed) -> dict[str, Any]:
+    return {"physical_actions": pk.applied}
+
+
+#: Which builder makes each lazily built field of the fused step's result.
+_FUSED_BUILDERS = {"measurements": _fused_measurements, "observed": _fused_measurements, "goal": _fused_measurements,
+                   "team": _fused_team, "trace": _fused_trace, "components": _fused_components,
+                   "physical_actions": _fused_applied}
 
 
 #: Fewest environments per thread worth a slice (below, the serial kernel is as fast).
