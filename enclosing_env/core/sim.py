@@ -19,7 +19,10 @@ from .metrics import TeamMetrics
 from .observation import layout_for
 from .sensing import Measurements
 from .state import PhysicsTrace, SimState, StepResult
+from .step import Instant
 from .streams import SPLITS, root_entropy
+
+_F64 = np.dtype(np.float64)
 
 __all__ = ["BatchSim", "PhysicsTrace", "SimState", "StepResult", "check_actions", "check_seed"]
 
@@ -104,12 +107,10 @@ class BatchSim:
         self.layout = layout_for(config)
         self.plan = core_step.make_plan(config)
         self._root: int | None = None
+        self.n_steps = self.plan.n_steps
+        self._action_shape = (self.B, self.n, 2)
         self.world: SimState | None = None
-        self.measurements: Measurements | None = None
-        self.observed: Measurements | None = None
-        self.team: TeamMetrics | None = None
-        self.goal: Measurements | None = None
-        self.last_obs: np.ndarray | None = None
+        self._now: Instant | StepResult | None = None  # what the last reset or step gave
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, initial_state: Any = None, episodes: Any = None) -> np.ndarray:
@@ -144,9 +145,7 @@ class BatchSim:
         with using_threads(self.threads):
             self.world, first = core_step.reset(self.config, root_entropy(self._root, self.split), ids, given,
                                                 plan=self.plan)
-        self.measurements, self.observed, self.team = first.measurements, first.observed, first.team
-        self.goal = first.goal
-        self.last_obs = first.obs
+        self._now = first
         return first.obs
 
     # ------------------------------------------------------------------ step
@@ -164,20 +163,52 @@ class BatchSim:
         """
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        if self.steps >= self.config.n_steps:
+        if self.world.steps >= self.n_steps:
             raise RuntimeError("the episode has ended (time limit): call reset()")
-        a = actions if validated else self.check_actions(actions)
-        if self.threads is None:
-            self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
-        else:
-            with using_threads(self.threads):
-                self.world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped)
-        self.measurements, self.observed, self.team = res.measurements, res.observed, res.team
-        self.goal = res.goal
-        self.last_obs = res.obs
+        # A float64 array of the right shape in the ideal world: the fused kernel checks the
+        # finiteness itself (one pass less); anything else gets the full check first.
+        checked = validated or not (self.plan.fused and type(actions) is np.ndarray and actions.dtype is _F64
+                                    and actions.shape == self._action_shape)
+        a = actions if validated or not checked else self.check_actions(actions)
+        try:
+            if self.threads is None:
+                world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped, checked)
+            else:
+                with using_threads(self.threads):
+                    world, res = core_step.step(self.config, self.world, a, self.plan, pre_clipped, checked)
+        except core_step.NonFiniteActions:
+            self.check_actions(actions)  # raises the ValueError naming the env and the robot
+            raise
+        self.world, self._now = world, res
         return res
 
     # ------------------------------------------------------------------ views
+    # (read from the last result when asked: the fused step builds its records on first use)
+    @property
+    def measurements(self) -> Measurements | None:
+        """The truth at the current instant, as the robots' sensors see it."""
+        return None if self._now is None else self._now.measurements
+
+    @property
+    def observed(self) -> Measurements | None:
+        """What the robots measured at the current instant."""
+        return None if self._now is None else self._now.observed
+
+    @property
+    def team(self) -> TeamMetrics | None:
+        """The team's metrics at the current instant."""
+        return None if self._now is None else self._now.team
+
+    @property
+    def goal(self) -> Measurements | None:
+        """The truth that judges the team (``StepResult.goal``)."""
+        return None if self._now is None else self._now.goal
+
+    @property
+    def last_obs(self) -> np.ndarray | None:
+        """The observation at the current instant (B, n, obs_dim)."""
+        return None if self._now is None else self._now.obs
+
     @property
     def steps(self) -> int:
         """Control steps since the reset."""

@@ -10,7 +10,9 @@ never modified in place once in a record.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -127,3 +129,57 @@ class StepResult:
     alive: np.ndarray | None = None         # (B, n) after the step
     target: np.ndarray | None = None        # (B, 2) target position after the step
     goal: Measurements | None = None        # the truth that judges the team (see below)
+
+    @classmethod
+    def lazy(cls, builders: dict[str, Callable[..., dict[str, Any]]], args: tuple, **given: Any) -> StepResult:
+        """A result with the fields ``given`` now and each other field from its builder,
+        ``builders[name](*args)`` (a dict of that field and the others it builds), run on the
+        first read of the field: the same object once built (equality, ``repr``, ``replace``,
+        pickling and copies read the fields)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "__dict__", given)
+        given[_PENDING] = (builders, args)
+        return obj
+
+    def _build(self) -> None:
+        """Every field still to be built."""
+        d = self.__dict__
+        if _PENDING in d:
+            for name in _FIELDS:
+                if name not in d:
+                    getattr(self, name)
+            del d[_PENDING]
+
+    def __getstate__(self) -> dict[str, Any]:
+        self._build()
+        return self.__dict__
+
+
+_PENDING = "_pending"
+_FIELDS = tuple(f.name for f in fields(StepResult))
+
+
+class _Lazy:
+    """A field of ``StepResult.lazy``'s results: a non-data descriptor, so the instance's own
+    value, once there, is found first (at dict speed); before, the first read builds it."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: StepResult | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        d = obj.__dict__
+        pending = d.get(_PENDING)
+        if pending is None:
+            raise AttributeError(f"'StepResult' object has no attribute {self.name!r}")
+        d.update(pending[0][self.name](*pending[1]))
+        return d[self.name]
+
+
+# The class attributes of the fields (a default's value otherwise, which would answer for a
+# field still to be built); __init__ keeps its own copy of the defaults.
+for _name in _FIELDS:
+    setattr(StepResult, _name, _Lazy(_name))

@@ -22,7 +22,6 @@ modified in place: the new ``SimState`` shares unchanged arrays with the old one
 from __future__ import annotations
 
 import dataclasses
-import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -33,6 +32,7 @@ from .config import EnclosingConfig
 from .dynamics import _arc, _clip, saturate_to, unicycle_step, wrap_angle
 from .jit import inline, kernel, pick, prange, threads
 from .metrics import (
+    _ALL_PAIRS_MAX_N,
     TeamInputs,
     TeamMetrics,
     TeamParams,
@@ -66,14 +66,15 @@ from .sensing import (
     Measurements,
     Roles,
     SenseParams,
+    SenseRows,
     _range_flag,
     _sense_envs,
     _sense_kernel,
     _sense_rows,
-    measurements_from_rows,
+    measurements_from_planes,
+    measurements_from_rows,  # noqa: F401 - the fused kernel's rows by name (tests read it from here)
     range_flags,
     sense,
-    sense_rows,
     separation_angles,
 )
 from .state import PhysicsTrace, SimState, StepResult
@@ -84,6 +85,7 @@ from .streams import BLOCK, Root, per_episode, purpose_rng
 #: the B = 1 step a tenth of its time to unbox).
 FUSED_PARAMS = np.dtype([
     ("k", np.int64),                # physics steps per control period
+    ("hold", np.int64),             # 1: the reset (the team held still, one instant); 0: a step
     ("h", np.float64),              # the physics step (s)
     ("dt", np.float64),             # the control period (s)
     ("tx", np.float64),             # the target, at rest
@@ -122,6 +124,7 @@ class Plan:
     params: np.ndarray          # (1,) FUSED_PARAMS
     weights: np.ndarray         # the reward weights, in REWARD_COMPONENTS order
     bound3: np.ndarray          # (1, 1, 2) the bounds as every robot's
+    n_steps: int                # control steps per episode (``config.n_steps``, a property that computes)
     traces: dict = dataclasses.field(default_factory=dict, compare=False)  # B → ``_ideal_trace``
 
 
@@ -148,7 +151,7 @@ def make_plan(config: EnclosingConfig) -> Plan:
     weights = np.array([float(getattr(config.reward_weights, c)) for c in REWARD_COMPONENTS])
     return Plan(config, config.substeps, config.physics_step, lay, lay.dim - extra, nearest, neighbours, bound,
                 config.target_motion.moving, config.target, _fused_eligible(config), params, weights,
-                np.array([[[config.v_max, config.omega_max]]]))
+                np.array([[[config.v_max, config.omega_max]]]), config.n_steps)
 
 
 def _plan_for(config: EnclosingConfig, plan: Plan | None) -> Plan:
@@ -224,15 +227,18 @@ def _reset_staged(config: EnclosingConfig, P: Plan, state: SimState) -> tuple[Si
 
 # ---------------------------------------------------------------------- step
 def step(config: EnclosingConfig, state: SimState, actions: np.ndarray, plan: Plan | None = None,
-         pre_clipped: np.ndarray | None = None) -> tuple[SimState, StepResult]:
+         pre_clipped: np.ndarray | None = None, checked: bool = True) -> tuple[SimState, StepResult]:
     """Advance every environment by one control period dt (see the module docstring).
 
     ``plan``: the config's ``make_plan`` (made here if None). ``pre_clipped`` (B, n): robots
     whose action the caller clipped before scaling, counted with the saturations.
+    ``checked=False``: the actions are a (B, n, 2) float64 array not yet checked for finiteness;
+    the fused kernel counts the non-finite ones and ``NonFiniteActions`` is raised (nothing
+    returned, nothing changed) if any (only in the ideal world: the caller checks otherwise).
     The ideal world runs the fused kernel, every other the staged path (``staged_step``)."""
     P = _plan_for(config, plan)
     if P.fused:
-        return _step_fused(config, P, state, actions, pre_clipped)
+        return _step_fused(config, P, state, actions, pre_clipped, checked)
     return staged_step(config, state, actions, P, pre_clipped)
 
 
@@ -315,7 +321,7 @@ def staged_step(config: EnclosingConfig, state: SimState, actions: np.ndarray, p
                                 steps=s + 1, queue=queue, last_d=m.d, blocks=blocks,
                                 clip_count=state.clip_count + clipped)
     obs, observed, state = _observe(config, P, state, m, new_alive)
-    truncated = (np.ones if s + 1 >= config.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
+    truncated = (np.ones if s + 1 >= P.n_steps else np.zeros)(B, dtype=bool)  # np.full is slow
     return state, StepResult(obs, total_reward(comps, config.reward_weights), comps, clipped, truncated, team, m,
                              a, failing, observed, trace, new_alive, tgt.pos, goal)
 
@@ -358,6 +364,41 @@ class FusedOutputs(NamedTuple):
 #: The batch axis of each of the fused kernel's outputs (the threads' slices are joined along it).
 _BATCH_AXIS = FusedOutputs(0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 0)
 
+N_COMPONENTS = len(REWARD_COMPONENTS)
+
+
+class Packed(NamedTuple):
+    """The fused kernel's outputs as it writes them: nine arrays, one allocation each (the
+    fifteen ``FusedOutputs`` are views of them: ``unpack``; the B = 1 step pays per array)."""
+
+    planes_f: np.ndarray        # (F_PLANES + 1 + 12, B, n): the sense floats, the reward, the components
+    planes_b: np.ndarray        # (1 + B_PLANES + 2k, B, n): clipped, the sense booleans, trace D0, trace Z0
+    sense_i: np.ndarray         # (I_PLANES + 1, B, n): the sense indices, then the new saturation counts
+    robots: np.ndarray          # (B, n, 3)
+    applied: np.ndarray         # (B, n, 2)
+    trace_pos: np.ndarray       # (k, B, n, 2)
+    env_f: np.ndarray           # (k + 4, B): the trace's minimum distances, then team_f
+    team_b: np.ndarray          # (3, B)
+    obs: np.ndarray             # (B, n, obs_dim) float32
+
+
+_PACKED_BATCH_AXIS = Packed(1, 1, 1, 0, 0, 1, 1, 1, 0)
+_REWARD_PLANE = F_PLANES           # planes_f: the reward after the sense floats, then the components
+_CLIPPED_PLANE = 0                 # planes_b: clipped first, then the sense booleans, then the trace flags
+_COUNT_PLANE = I_PLANES            # sense_i: the saturation counts after the sense indices
+
+
+def _unpack(pk: Packed, k: int) -> FusedOutputs:
+    """The named outputs, as views of the packed arrays (the one place that maps one to the other)."""
+    f, b = pk.planes_f, pk.planes_b
+    return FusedOutputs(pk.robots, pk.applied, b[_CLIPPED_PLANE], f[:F_PLANES], b[1:1 + B_PLANES],
+                        pk.sense_i[:I_PLANES],
+                        f[_REWARD_PLANE], f[_REWARD_PLANE + 1:], pk.trace_pos, b[1 + B_PLANES:1 + B_PLANES + k],
+                        b[1 + B_PLANES + k:], pk.env_f[:k], pk.env_f[k:], pk.team_b, pk.obs)
+
+
+_unpack_compiled = inline(_unpack)
+
 
 @inline
 def _saturated(v: float, w: float, v_max: float, w_max: float) -> tuple[float, float, bool]:
@@ -382,26 +423,121 @@ def _trace_row(q0: np.ndarray, q: np.ndarray, applied: np.ndarray, p: Any, tr: T
                nobody: np.ndarray) -> float:
     """Environment b's physics trace: the arcs from q0 under ``applied`` at j·h, j = 1 … k − 1,
     then the end state q; the D0/Z0 flags and the minimum pairwise distance at each instant
-    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance."""
-    n = q0.shape[0]
-    md = np.inf
-    kk = max(p["k"], 1)  # k = 0 holds the team (the reset): one instant, the start itself
-    for j in range(kk):
-        pos = tr.pos[j, b]
-        for i in range(n):
-            if j == kk - 1:
+    (among everyone: ``nobody`` is the empty mask). Returns the step's minimum distance.
+
+    The same figures as the dense trace, with less work: a flag is decided on the squared
+    distance unless that is within round-off of a threshold (``_range_flag_sq``), and the
+    pairs that cannot be the closest at any instant of the step skip the sub-instants
+    (``_sub_instant_minima``)."""
+    n, h = q0.shape[0], p["h"]
+    k = 1 if p["hold"] else p["k"]  # the reset holds the team: one instant, the start itself
+    two_r, r0 = 2.0 * p["R"], p["r0"]
+    for i in range(n):
+        v = applied[i, 0]
+        # The arc at τ = j·h (eq. (1), ``_arc``): chord v·τ·sinc(jφ) along θ0 + jφ, φ = ω·h/2,
+        # with e^{ijφ} and e^{i(θ0 + jφ)} by rotations: four sin/cos per robot for the k − 1
+        # sub-instants instead of three each (the same positions to a few ulps).
+        phi = 0.5 * h * applied[i, 1]
+        cf, sf = np.cos(phi), np.sin(phi)
+        c0, s0 = np.cos(q0[i, 2]), np.sin(q0[i, 2])
+        cj, sj = 1.0, 0.0
+        for j in range(k):
+            pos = tr.pos[j, b]
+            if j == k - 1:
                 pos[i, 0], pos[i, 1] = q[i, 0], q[i, 1]
             else:
-                x, y, _ = _arc(q0[i, 0], q0[i, 1], q0[i, 2], applied[i, 0], applied[i, 1], float(j + 1) * p["h"])
-                pos[i, 0], pos[i, 1] = x, y
-            in_d0, in_rng = _range_flag(math.hypot(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"]), p["R"], p["r0"])
+                cj, sj = cj * cf - sj * sf, sj * cf + cj * sf
+                tau = float(j + 1) * h
+                chord = v * tau * (sj / ((j + 1) * phi) if phi != 0.0 else 1.0)
+                pos[i, 0] = q0[i, 0] + chord * (c0 * cj - s0 * sj)
+                pos[i, 1] = q0[i, 1] + chord * (s0 * cj + c0 * sj)
+            in_d0, in_rng = _range_flag_sq(pos[i, 0] - p["tx"], pos[i, 1] - p["ty"], two_r, r0, p["R"])
             tr.in_d0[j, b, i] = in_d0
             tr.in_z0[j, b, i] = in_d0 and not in_rng
-        mj = _min_distance_row(pos, nobody, False)
-        tr.md[j, b] = mj
-        if mj < md or mj != mj:
-            md = mj
+    end = _min_distance_row(tr.pos[k - 1, b], nobody, False)
+    tr.md[k - 1, b] = end
+    md = end
+    if k > 1:
+        if n <= _ALL_PAIRS_MAX_N:
+            _sub_instant_minima(tr.pos[:, b], applied, p["dt"], tr.md[:, b])
+        else:  # large teams: the x-sorted sweep of every instant (near n log n already)
+            for j in range(k - 1):
+                tr.md[j, b] = _min_distance_row(tr.pos[j, b], nobody, False)
+        for j in range(k - 1):
+            mj = tr.md[j, b]
+            if mj < md or mj != mj:
+                md = mj
     return md
+
+
+#: Margins of the trace's exact shortcuts: far above the ~1e-15 relative round-off of a squared
+#: distance or of an arc's position, far below any figure (the shortcut falls back to the full
+#: computation inside them).
+_REL_MARGIN = 1e-12
+_ABS_MARGIN = 1e-9  # m
+
+
+@inline
+def _range_flag_sq(dx: float, dy: float, two_r: float, r0: float, R: float) -> tuple[bool, bool]:
+    """``_range_flag(hypot(dx, dy), R, r0)``, from dx² + dy² where that is clear of both
+    thresholds by the relative margin (hypot is correctly rounded to within an ulp, the square
+    to a few): the same flags, hypot only within round-off of 2R or r0 (or where the square
+    under- or overflows)."""
+    d2 = dx * dx + dy * dy
+    if d2 > 1e-280 and d2 < 1e280:
+        a, c = two_r * two_r, r0 * r0
+        if abs(d2 - a) > _REL_MARGIN * a and abs(d2 - c) > _REL_MARGIN * c:
+            in_d0 = d2 < a
+            return in_d0, in_d0 and d2 > c
+    return _range_flag(np.hypot(dx, dy), R, r0)
+
+
+@inline
+def _sub_instant_minima(pos: np.ndarray, applied: np.ndarray, dt: float, md: np.ndarray) -> None:
+    """md[j] for the sub-instants j < k − 1 of one environment (pos (k, n, 2); md[k − 1], the
+    end instant's, is given), equal to the dense minimum over every pair.
+
+    Broad phase: over the step, robot i moves at most s_i = |v_i|·dt (its arc's length), so a
+    pair at d_end apart at the end is between d_end − s_i − s_l and d_end + s_i + s_l apart at
+    every instant. U, the least upper bound over pairs, bounds every instant's minimum; a pair
+    whose lower bound exceeds U is never the closest and skips the sub-instants. The others
+    fold in with the dense fold's rule (hypot where the square is within round-off of the
+    best so far), so each md[j] is the same hypot, the same bits."""
+    k, n = pos.shape[0], pos.shape[1]
+    end = pos[k - 1]
+    upper = np.inf
+    for i in range(n):
+        si = abs(applied[i, 0]) * dt
+        for l in range(i + 1, n):
+            dx, dy = end[l, 0] - end[i, 0], end[l, 1] - end[i, 1]
+            u = np.sqrt(dx * dx + dy * dy) + si + abs(applied[l, 0]) * dt
+            if u < upper:
+                upper = u
+    upper += _REL_MARGIN * upper + _ABS_MARGIN
+    for j in range(k - 1):
+        md[j] = np.inf
+    for i in range(n):
+        si = abs(applied[i, 0]) * dt
+        for l in range(i + 1, n):
+            dx, dy = end[l, 0] - end[i, 0], end[l, 1] - end[i, 1]
+            if np.sqrt(dx * dx + dy * dy) - si - abs(applied[l, 0]) * dt > upper:
+                continue  # never the closest pair: no sub-samples
+            for j in range(k - 1):
+                md[j] = _pair_min_fold(pos[j, l, 0] - pos[j, i, 0], pos[j, l, 1] - pos[j, i, 1], md[j])
+
+
+@inline
+def _pair_min_fold(dx: float, dy: float, best: float) -> float:
+    """min(best, hypot(dx, dy)), hypot evaluated only where dx² + dy² is within round-off of
+    best² (a smaller hypot has a smaller square, to a few ulps) or the square under- or
+    overflows (``metrics._pair_min_update``'s rule, without its running square)."""
+    d2 = dx * dx + dy * dy
+    if d2 <= best * best * (1.0 + _REL_MARGIN) or not (d2 > 1e-280 and d2 < 1e280):
+        h = np.hypot(dx, dy)
+        if h < best or h != h:
+            if best == best:
+                best = h
+    return best
 
 
 @inline
@@ -417,12 +553,21 @@ def _extra_columns(o: np.ndarray, p: Any, nearest: tuple, neighbours: tuple) -> 
 
 
 @kernel
-def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compiled
-    """The ideal world's step for every environment: ``FusedInputs`` and ``FusedOutputs`` (as
-    plain tuples: numba unboxes those faster than named ones), ``FUSED_PARAMS`` and the reward
-    weights; the stages of ``staged_step``. Records of many arrays are used here and passed to
-    the row functions whole only once per call (see ``sensing._sense_envs``)."""
-    x, out, p = FusedInputs(*inputs), FusedOutputs(*outputs), params[0]
+def _fused_kernel(inputs, counts, params, weights, outputs):  # pragma: no cover - compiled
+    """The ideal world's step for every environment: ``FusedInputs`` and ``Packed`` (as
+    plain tuples: numba unboxes those faster than named ones), ``counts`` = (the saturation
+    counts so far (B, n), the robots the caller clipped (B, n), or (1, 0): none),
+    ``FUSED_PARAMS`` and the reward weights; the stages of ``staged_step``. Records of many
+    arrays are used here and passed to the row functions whole only once per call (see
+    ``sensing._sense_envs``). Returns the number of non-finite actions (their results are
+    meaningless: the caller refuses them)."""
+    x, p = FusedInputs(*inputs), params[0]
+    counts_in, pre = counts
+    has_pre = pre.shape[1] > 0
+    nonfinite = 0
+    pk = Packed(*outputs)
+    out = _unpack_compiled(pk, p["k"])
+    counts_out = pk.sense_i[_COUNT_PLANE]
     sense_p = SenseParams(p["R"], p["r0"], p["sensing_radius"], p["nearest"], p["neighbours"])
     team_p = TeamParams(p["n_agents"], p["tol"], p["tol_fine"])
     reward_p = RewardParams(p["n_agents"], p["R"], p["r0"], p["closing_scale"], p["speed_ref"])
@@ -430,7 +575,7 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
     own_bounds = x.bounds.shape[0] > 1
     nobody = np.zeros((1, 0), dtype=np.bool_)
     tr = TraceRows(out.trace_pos, out.trace_in_d0, out.trace_in_z0, out.trace_md)
-    hold = p["k"] == 0  # the reset (``_reset_fused``): the team as it stands, measured as after a step
+    hold = p["hold"] != 0  # the reset (``_reset_fused``): the team as it stands, measured as after a step
     for b in prange(B):
         q0, q, applied = x.robots[b], out.robots[b], out.applied[b]
         # 1. saturation to the bounds (counted), 2. the arc over dt (eq. (1))
@@ -438,11 +583,16 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
             if hold:
                 q[i, 0], q[i, 1], q[i, 2] = q0[i, 0], q0[i, 1], q0[i, 2]
                 applied[i, 0], applied[i, 1], out.clipped[b, i] = 0.0, 0.0, False
+                counts_out[b, i] = counts_in[b, i]
                 continue
             bound = x.bounds[pick(b, own_bounds), pick(i, own_bounds)]
             a = x.actions[b, i]
+            if not (np.isfinite(a[0]) and np.isfinite(a[1])):
+                nonfinite += 1
             v, w, hit = _saturated(a[0], a[1], bound[0], bound[1])
+            hit = hit or (has_pre and pre[b, i])
             applied[i, 0], applied[i, 1], out.clipped[b, i] = v, w, hit
+            counts_out[b, i] = counts_in[b, i] + (1 if hit else 0)
             q[i, 0], q[i, 1], q[i, 2] = _arc(q0[i, 0], q0[i, 1], q0[i, 2], v, w, p["dt"])
         # 4. the physics trace (its minimum distance is the team's)
         out.team_f[3, b] = _trace_row(q0, q, applied, p, tr, b, nobody[0])
@@ -475,6 +625,7 @@ def _fused_kernel(inputs, params, weights, outputs):  # pragma: no cover - compi
                                  r.nearest_bearing[b, i]))
             _extra_columns(o, p, (1.0 if r.nearest[b, i] else 0.0, r.nearest_dist[b, i], r.nearest_bearing[b, i]),
                            (r.ahead_dist[b, i], r.ahead_bearing[b, i], r.behind_dist[b, i], r.behind_bearing[b, i]))
+    return nonfinite
 
 
 #: About how long compiling the kernels of a first ideal-world run, and of a first run with world
@@ -498,40 +649,84 @@ def _fused_eligible(config: EnclosingConfig) -> bool:
 
 
 def _step_fused(config: EnclosingConfig, P: Plan, state: SimState, a: np.ndarray,
-                pre_clipped: np.ndarray | None) -> tuple[SimState, StepResult]:
+                pre_clipped: np.ndarray | None, checked: bool = True) -> tuple[SimState, StepResult]:
     B, n = state.alive.shape
     x = FusedInputs(state.robots, a, P.bound3 if state.bounds is None else state.bounds, state.last_d)
+    counts = (state.clip_count, _NO_PRE if pre_clipped is None else pre_clipped)
     T = threads()
     if T > 1 and B >= _MIN_SLICE * T:
-        out = _fused_sliced(P, x, T)
+        out, nonfinite = _packed_sliced(P, x, T, counts)
     else:
-        out = run_fused(P, x)
-    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
-    everyone, target = _ideal_trace(P, B, n)
-    trace = PhysicsTrace.of(out.trace_pos, target, everyone, everyone, out.trace_in_d0, out.trace_in_z0, out.trace_md)
-    spacing, e_y, e_theta, md = out.team_f
-    all_in, holds, holds_fine = out.team_b
-    tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
-    clipped = out.clipped
-    if pre_clipped is not None:  # the step's own fresh mask: merged in place
-        np.logical_or(clipped, pre_clipped, out=clipped)
+        out, nonfinite = run_packed(P, x, counts=counts)
+    if nonfinite and not checked:
+        raise NonFiniteActions(f"{nonfinite} action(s) not finite")
+    clipped = out.planes_b[_CLIPPED_PLANE]
     s = state.steps + 1
-    state = state.evolve(robots=out.robots, steps=s, last_d=m.d, clip_count=state.clip_count + clipped)
-    truncated = (np.ones if s >= config.n_steps else np.zeros)(B, dtype=bool)
-    return state, StepResult.of(out.obs, out.reward, Components(out.components), clipped, truncated, tm, m,
-                                out.applied, np.zeros((B, n), dtype=bool), m, trace, state.alive, state.target.pos, m)
+    state = state.evolve(robots=out.robots, steps=s, last_d=out.planes_f[_D_PLANE],
+                         clip_count=out.sense_i[_COUNT_PLANE])
+    truncated = (np.ones if s >= P.n_steps else np.zeros)(B, dtype=bool)
+    nobody_failed, _, _ = _ideal_trace(P, B, n)
+    # The records over the kernel's rows (measurements, metrics, trace, components) are built
+    # on first use: a caller that reads only the observation and the reward never pays for them.
+    return state, StepResult.lazy(_FUSED_BUILDERS, (P, out), obs=out.obs, reward=out.planes_f[_REWARD_PLANE],
+                                  clipped=clipped, truncated=truncated, terminated=nobody_failed, alive=state.alive,
+                                  target=state.target.pos)
+
+
+class NonFiniteActions(ValueError):
+    """``step(..., checked=False)`` was given a non-finite action (the caller words the error)."""
+
+
+_NO_PRE = np.zeros((1, 0), dtype=np.bool_)  # counts' "nobody was clipped by the caller"
+
+
+#: d_i0's plane among the sense rows' floats (``SenseRows`` field order).
+_D_PLANE = SenseRows._fields.index("d")
+
+
+def _fused_measurements(P: Plan, pk: Packed) -> dict[str, Any]:
+    """The fused step's lazily built ``StepResult`` fields, by group: records over the kernel's
+    rows (views of ``Packed`` taken directly: ``_unpack`` gives the same arrays)."""
+    m = measurements_from_planes(pk.planes_f, pk.planes_b[1:1 + B_PLANES], pk.sense_i, P.nearest, P.neighbours)
+    return {"measurements": m, "observed": m, "goal": m}
+
+
+def _fused_team(P: Plan, pk: Packed) -> dict[str, Any]:
+    ef, tb, k = pk.env_f, pk.team_b, P.k
+    return {"team": TeamMetrics.of(ef[k], ef[k + 1], ef[k + 2], tb[0], tb[1], tb[2], ef[k + 3])}
+
+
+def _fused_trace(P: Plan, pk: Packed) -> dict[str, Any]:
+    bo, k = pk.planes_b, P.k
+    _, everyone, target = _ideal_trace(P, pk.robots.shape[0], pk.robots.shape[1])
+    return {"trace": PhysicsTrace.of(pk.trace_pos, target, everyone, everyone, bo[1 + B_PLANES:1 + B_PLANES + k],
+                                     bo[1 + B_PLANES + k:], pk.env_f[:k])}
+
+
+def _fused_components(P: Plan, pk: Packed) -> dict[str, Any]:
+    return {"components": Components(pk.planes_f[_REWARD_PLANE + 1:])}
+
+
+def _fused_applied(P: Plan, pk: Packed) -> dict[str, Any]:
+    return {"physical_actions": pk.applied}
+
+
+#: Which builder makes each lazily built field of the fused step's result.
+_FUSED_BUILDERS = {"measurements": _fused_measurements, "observed": _fused_measurements, "goal": _fused_measurements,
+                   "team": _fused_team, "trace": _fused_trace, "components": _fused_components,
+                   "physical_actions": _fused_applied}
 
 
 def _reset_fused(P: Plan, state: SimState) -> tuple[SimState, Instant]:
-    """The first instant of the ideal world by the fused kernel holding the team still (k = 0:
+    """The first instant of the ideal world by the fused kernel holding the team still (``hold``:
     no arc; the trace is the start itself): the same bits as ``_reset_staged``, and a first run
     compiles one kernel for reset and step instead of five."""
     B, n = state.alive.shape
     hold = P.params.copy()
-    hold["k"] = 0
+    hold["hold"] = 1
     bounds = P.bound3 if state.bounds is None else state.bounds
     out = run_fused(P, FusedInputs(state.robots, np.zeros((B, n, 2)), bounds, state.last_d), hold)
-    m = measurements_from_rows(sense_rows(out.sense_f, out.sense_b, out.sense_i), P.nearest, P.neighbours)
+    m = measurements_from_planes(out.sense_f, out.sense_b, out.sense_i, P.nearest, P.neighbours)
     spacing, e_y, e_theta, md = out.team_f
     all_in, holds, holds_fine = out.team_b
     tm = TeamMetrics.of(spacing, e_y, e_theta, all_in, holds, holds_fine, md)
@@ -542,40 +737,58 @@ def _reset_fused(P: Plan, state: SimState) -> tuple[SimState, Instant]:
 _MIN_SLICE = 64
 
 
-def _fused_outputs(P: Plan, B: int, n: int) -> FusedOutputs:
+def _packed_outputs(P: Plan, B: int, n: int) -> Packed:
     """Fresh output arrays of the fused kernel for B environments (a step never reuses them:
     what it returns is the caller's to keep)."""
     k = P.k
-    return FusedOutputs(np.empty((B, n, 3)), np.empty((B, n, 2)), np.empty((B, n), dtype=np.bool_),
-                        np.empty((F_PLANES, B, n)), np.empty((B_PLANES, B, n), dtype=np.bool_),
-                        np.empty((I_PLANES, B, n), dtype=np.int64), np.empty((B, n)),
-                        np.empty((len(REWARD_COMPONENTS), B, n)), np.empty((k, B, n, 2)),
-                        np.empty((k, B, n), dtype=np.bool_), np.empty((k, B, n), dtype=np.bool_), np.empty((k, B)),
-                        np.empty((4, B)), np.empty((3, B), dtype=np.bool_),
-                        np.empty((B, n, P.layout.dim), dtype=np.float32))
+    return Packed(np.empty((F_PLANES + 1 + N_COMPONENTS, B, n)), np.empty((1 + B_PLANES + 2 * k, B, n), dtype=np.bool_),
+                  np.empty((I_PLANES + 1, B, n), dtype=np.int64), np.empty((B, n, 3)), np.empty((B, n, 2)),
+                  np.empty((k, B, n, 2)), np.empty((k + 4, B)), np.empty((3, B), dtype=np.bool_),
+                  np.empty((B, n, P.layout.dim), dtype=np.float32))
+
+
+def run_packed(P: Plan, x: FusedInputs, params: np.ndarray | None = None,
+               counts: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Packed, int]:
+    """The fused kernel on ``x`` into fresh outputs, and the number of non-finite actions.
+    ``params``: ``P.params`` unless given; ``counts``: (saturation counts so far, the caller's
+    clipped mask or ``_NO_PRE``), zero counts if None."""
+    B, n = x.robots.shape[0], x.robots.shape[1]
+    out = _packed_outputs(P, B, n)
+    if counts is None:
+        counts = (np.zeros((B, n), dtype=np.int64), _NO_PRE)
+    nonfinite = _fused_kernel(tuple(x), counts, P.params if params is None else params, P.weights, tuple(out))
+    return out, nonfinite
 
 
 def run_fused(P: Plan, x: FusedInputs, params: np.ndarray | None = None) -> FusedOutputs:
-    """The fused kernel on ``x`` into fresh outputs (``params``: ``P.params`` unless given)."""
-    B, n = x.robots.shape[0], x.robots.shape[1]
-    out = _fused_outputs(P, B, n)
-    _fused_kernel(tuple(x), P.params if params is None else params, P.weights, tuple(out))
-    return out
+    """``run_packed``'s outputs by name."""
+    return _unpack(run_packed(P, x, params)[0], P.k)
 
 
-def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
+def _packed_sliced(P: Plan, x: FusedInputs, T: int,
+                   counts: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Packed, int]:
     """The fused kernel over T slices of the batch, one per thread, joined: every environment's
     computation is the serial one, so are its bits."""
     B = x.robots.shape[0]
     cuts = [B * t // T for t in range(T + 1)]
     own_bounds = x.bounds.shape[0] == B
+    if counts is None:
+        counts = (np.zeros((B, x.robots.shape[1]), dtype=np.int64), _NO_PRE)
+    given, pre = counts
 
-    def run(lo: int, hi: int) -> FusedOutputs:
-        return run_fused(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
-                                        x.last_d[lo:hi]))
+    def run(lo: int, hi: int) -> tuple[Packed, int]:
+        return run_packed(P, FusedInputs(x.robots[lo:hi], x.actions[lo:hi], x.bounds[lo:hi] if own_bounds else x.bounds,
+                                         x.last_d[lo:hi]),
+                          counts=(given[lo:hi], pre if pre.shape[1] == 0 else pre[lo:hi]))
 
     parts = list(_pool(T).map(run, cuts[:-1], cuts[1:]))
-    return FusedOutputs._make(np.concatenate([p[j] for p in parts], axis=ax) for j, ax in enumerate(_BATCH_AXIS))
+    joined = Packed._make(np.concatenate([p[0][j] for p in parts], axis=ax) for j, ax in enumerate(_PACKED_BATCH_AXIS))
+    return joined, sum(p[1] for p in parts)
+
+
+def _fused_sliced(P: Plan, x: FusedInputs, T: int) -> FusedOutputs:
+    """``_packed_sliced``'s outputs by name."""
+    return _unpack(_packed_sliced(P, x, T)[0], P.k)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
@@ -588,17 +801,19 @@ def _pool(T: int) -> ThreadPoolExecutor:
     return pool
 
 
-def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Read-only (k, B, n) all True (who is alive and present at each physics instant of the
-    ideal world) and (k, B, 2) the target at rest at each instant, made once per batch size."""
+def _ideal_trace(P: Plan, B: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only arrays of the ideal world, made once per batch size: (B, n) all False (nobody
+    fails), (k, B, n) all True (who is alive and present at each physics instant) and (k, B, 2)
+    the target at rest at each instant."""
     hit = P.traces.get(B)
     if hit is None:
+        nobody = np.zeros((B, n), dtype=bool)
         everyone = np.ones((P.k, B, n), dtype=bool)
         target = np.empty((P.k, B, 2))
         target[...] = P.static_target
-        for arr in (everyone, target):
+        for arr in (nobody, everyone, target):
             arr.flags.writeable = False
-        hit = P.traces[B] = (everyone, target)
+        hit = P.traces[B] = (nobody, everyone, target)
     return hit
 
 
