@@ -15,9 +15,7 @@ import numpy as np
 from . import step as core_step
 from .config import EnclosingConfig, contains_bool, safe_repr, validate_states
 from .jit import check_threads, notice_compiling, using_threads
-from .metrics import TeamMetrics
 from .observation import layout_for
-from .sensing import Measurements
 from .state import PhysicsTrace, SimState, StepResult
 from .step import Instant
 from .streams import SPLITS, root_entropy
@@ -69,6 +67,11 @@ def check_actions(actions: Any, shape: tuple[int, ...], *, what: str = "action a
         at = f" for {at}" if at else ""
         raise ValueError(f"{what} is not finite: {float(a[(*where, k)])}{at} ({'v' if k == 0 else 'omega'})")
     return a
+
+
+def _current(name: str, doc: str) -> property:
+    """A read-only view of the current instant's ``name`` (None before the first reset)."""
+    return property(lambda self: None if self._now is None else getattr(self._now, name), doc=doc)
 
 
 class BatchSim:
@@ -184,30 +187,11 @@ class BatchSim:
 
     # ------------------------------------------------------------------ views
     # (read from the last result when asked: the fused step builds its records on first use)
-    @property
-    def measurements(self) -> Measurements | None:
-        """The truth at the current instant, as the robots' sensors see it."""
-        return None if self._now is None else self._now.measurements
-
-    @property
-    def observed(self) -> Measurements | None:
-        """What the robots measured at the current instant."""
-        return None if self._now is None else self._now.observed
-
-    @property
-    def team(self) -> TeamMetrics | None:
-        """The team's metrics at the current instant."""
-        return None if self._now is None else self._now.team
-
-    @property
-    def goal(self) -> Measurements | None:
-        """The truth that judges the team (``StepResult.goal``)."""
-        return None if self._now is None else self._now.goal
-
-    @property
-    def last_obs(self) -> np.ndarray | None:
-        """The observation at the current instant (B, n, obs_dim)."""
-        return None if self._now is None else self._now.obs
+    measurements = _current("measurements", "The truth at the current instant, as the robots' sensors see it.")
+    observed = _current("observed", "What the robots measured at the current instant.")
+    team = _current("team", "The team's metrics at the current instant (``TeamMetrics``).")
+    goal = _current("goal", "The truth that judges the team (``StepResult.goal``).")
+    last_obs = _current("obs", "The observation at the current instant (B, n, obs_dim).")
 
     @property
     def steps(self) -> int:
