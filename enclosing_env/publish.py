@@ -71,8 +71,8 @@ JOBS: tuple[Job, ...] = (
                     "--merge", "docs/robustness/robustness.csv", "--figure", "{out}/robustness_learned.png",
                     "--out", "{out}"),
         "rl", ("robustness_learned.png",), script=True),
-    Job("leaderboard", ("leaderboard", "--out", "{out}", "--quiet"), "leaderboard",
-        ("leaderboard.csv", "leaderboard.md", "leaderboard.png")),
+    Job("leaderboard", ("leaderboard", "--workers", "2", "--out", "{out}", "--quiet"), "leaderboard",
+        ("leaderboard.csv", "leaderboard.md", "profiles.png", "safe_success.png", "results")),
 )
 
 
@@ -105,6 +105,10 @@ def run_job(job: Job, root: Path = ROOT) -> list[Path]:
     dest.mkdir(parents=True, exist_ok=True)
     written = []
     for name in job.files:
+        if (stage / name).is_dir():  # a folder of files (the leaderboard's results) replaces the committed one
+            shutil.rmtree(dest / name, ignore_errors=True)
+            written.append(Path(shutil.copytree(stage / name, dest / name)))
+            continue
         if not (stage / name).is_file():
             raise SystemExit(f"publish {job.name}: `{' '.join(argv)}` did not write {name}")
         written.append(Path(shutil.copy2(stage / name, dest / name)))
