@@ -73,5 +73,5 @@ def test_a_learned_runs_components_see_the_tasks_world():
 
 def test_a_directory_without_a_model_is_refused(tmp_path):
     (tmp_path / "config.json").write_text('{"env": null}')
-    with pytest.raises(ValueError, match="no 'env' object"):
+    with pytest.raises(ValueError, match="is not a trained model.*env=None"):
         resolve(str(tmp_path))

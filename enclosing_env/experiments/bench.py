@@ -57,7 +57,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "start_min_distance": c["start_min_distance"], "d0_exit": np.asarray(c["d0_exits"]) > 0,
         "z0_entry": np.asarray(c["z0_entries"]) > 0, "control_effort": c["control_effort"],
     }
-    return {"task": job.task.name, "seed": job.run.seed, "label": getattr(job.run, "label", None),
+    return {"task": job.task.name, "seed": job.run.seed,
             "episodes": {k: _plain_list(np.asarray(v)) for k, v in cols.items()},
             "wall_time_s": time.perf_counter() - t0}
 

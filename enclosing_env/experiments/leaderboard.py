@@ -15,6 +15,7 @@ version and split:
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -43,17 +44,12 @@ def rows() -> list[tuple[str, str, str | None]]:
     from ..policies.registry import BUILTIN_POLICIES
 
     out: list[tuple[str, str, str | None]] = [(p, "none", None) for p in BUILTIN_POLICIES]
+    estimator = json.dumps(SCRIPTED_ESTIMATOR, sort_keys=True)
     for p in STRONG_SCRIPTED:
-        out += [(p, "safety_filter", None), (p, "estimator,safety_filter", _json(SCRIPTED_ESTIMATOR))]
+        out += [(p, "safety_filter", None), (p, "estimator,safety_filter", estimator)]
     for m in LEARNED:
         out += [(m, "none", None), (m, "safety_filter", None), (m, "estimator,safety_filter", None)]
     return out
-
-
-def _json(d: Mapping[str, Any]) -> str:
-    import json
-
-    return json.dumps(d, sort_keys=True)
 
 
 # ---------------------------------------------------------------------- formatting

@@ -14,13 +14,13 @@ record and its runs: a registered name or ``module:callable`` (one run), or a mo
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..core.config import EnclosingConfig
+from ..experiments import protocol
 from ..experiments.entries import Composition, ScriptedRun, compose, composition_record, label, parse_wrap
 from ..experiments.protocol import Task
 from .task import evaluation_config
@@ -46,16 +46,10 @@ class ModelRun:
 
 
 def _meta(path: Path) -> dict[str, Any]:
-    f = path / "config.json"
-    if not f.is_file():
-        raise ValueError(f"{str(path)!r} is not a trained model directory: it has no config.json")
-    try:
-        meta = json.loads(f.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"{str(path)!r}: unreadable config.json ({err})") from None
-    if not isinstance(meta, dict) or not isinstance(meta.get("env"), dict):
-        raise ValueError(f"{str(path)!r}: config.json has no 'env' object (not a trained model)")
-    return meta
+    """The config.json of a model directory, checked (``sb3.check_model_dir``: no torch import)."""
+    from .sb3 import check_model_dir
+
+    return check_model_dir(path)
 
 
 def replicas(model_dir: str | Path) -> list[tuple[int | None, Path]]:
@@ -93,7 +87,7 @@ def resolve(text: str, wrap: str | None = None, wrap_params: str | None = None,
                              "training seeds")
         comp = parse_wrap(wrap, wrap_params)
         run = ScriptedRun(text, comp)
-        run.build(Task("check", "ideal"))  # a bad spec or bad parameters fail before anything runs
+        run.build(protocol.task("ideal"))  # a bad spec or bad parameters fail before anything runs
         kind = "callable" if ":" in text else "registered"
         return ({"name": label(text, comp), "controller": text, "kind": kind,
                  "composition": composition_record(comp)}, None, [run])
@@ -113,7 +107,7 @@ def resolve(text: str, wrap: str | None = None, wrap_params: str | None = None,
             raise ValueError(f"--seeds {bad} are not training seeds of {text!r} (it has {sorted(have, key=str)})")
         reps = [(s, p) for s, p in reps if s in set(seeds)]
     runs = [ModelRun(str(p), s, comp) for s, p in reps]
-    runs[0].build(Task("check", "ideal"))  # an unloadable model or bad parameters fail here
+    runs[0].build(protocol.task("ideal"))  # an unloadable model or bad parameters fail here
     net = _network_dir(path, meta)
     primary = _meta(net)
     name = label(net.name, comp)
