@@ -82,13 +82,16 @@ def _training_worlds() -> list[tuple[str, dict]]:
     names = set(TRAIN_CONDITIONS) | {c for mix in MIXTURES.values() for c in mix}
     for n, dt in sorted(sizes):
         for name in sorted(names):
-            worlds.append((f"{name} (n={n}, dt={dt})", world_features(n, dt, TRAIN_CONDITIONS[name])))
+            cond = dict(TRAIN_CONDITIONS[name])  # a condition's own team size / period replaces the model's
+            cn, cdt = cond.pop("n_agents", n), cond.pop("dt", dt)
+            worlds.append((f"{name} (n={cn}, dt={cdt})", world_features(cn, cdt, cond)))
     for m in metas:
         env = m.get("env") or {}
         for c in m.get("conditions", []) or [{"condition": "env", "overrides": {}}]:
             ov = {**{k: env[k] for k in ("target_motion", "sensor_noise", "actuator_noise", "failures") if k in env},
                   **c["overrides"]}
-            worlds.append((f"model {m.get('seed')} {c['condition']}", world_features(env["n_agents"], env["dt"], ov)))
+            cn, cdt = ov.pop("n_agents", env["n_agents"]), ov.pop("dt", env["dt"])
+            worlds.append((f"model {m.get('seed')} {c['condition']}", world_features(cn, cdt, ov)))
     return worlds
 
 

@@ -65,6 +65,36 @@ def test_sac_trains_through_the_adapter(tmp_path):
     assert pol.act(np.zeros((2, pol.model.observation_space.shape[0]), np.float32)).shape == (2, 2)
 
 
+def test_recurrent_ppo_trains_over_team_sizes_and_periods_and_keeps_a_memory_per_robot(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    cfg = training_config(max_time=2.0, n_agents=3)
+    run = train(cfg, tmp_path / "rppo", total_timesteps=1200, n_envs=4, seed=0, algo="RecurrentPPO",
+                algo_kwargs={"n_steps": 16, "batch_size": 64, "n_epochs": 1}, conditions="ideal,team_4,period_012",
+                eval_conditions="ideal", eval_episodes=2, eval_freq=0, checkpoint_freq=0, progress=False,
+                lstm_hidden=8)
+    pol = SB3Policy.load(run)
+    assert pol.recurrent and pol.run_meta["lstm_hidden"] == 8
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2, 3, pol.model.observation_space.shape[0])).astype(np.float32)
+    first = pol.act(obs)
+    # the same observation after a step differs (the memory moved); after reset() it is the first again
+    assert not np.allclose(pol.act(obs), first)
+    pol.reset()
+    np.testing.assert_allclose(pol.act(obs), first)
+    # reset(mask) restarts only the masked robots; the others keep their memory
+    again = pol.act(obs)
+    pol.reset(np.array([True] + [False] * 5))
+    a = pol.act(obs).reshape(6, 2)
+    np.testing.assert_allclose(a[0], first.reshape(6, 2)[0], rtol=1e-6)
+    assert not np.allclose(a[1:], again.reshape(6, 2)[1:])
+    with pytest.raises(ValueError, match="boolean mask"):
+        pol.reset(3)
+    with pytest.raises(ValueError, match="lstm_hidden=0"):
+        train(cfg, tmp_path / "bad", total_timesteps=100, n_envs=2, algo="RecurrentPPO", lstm_hidden=0,
+              progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 @pytest.mark.skipif(not (MODEL / "model.zip").exists(), reason="no committed model yet")
 def test_committed_model_loads_and_acts():
     pol = SB3Policy.load(MODEL)

@@ -57,6 +57,22 @@ def test_mixture_groups_layout_and_world_models():
     assert obs.shape == (18, layout_for(v.config).dim)
 
 
+def test_groups_of_other_team_sizes_and_periods_have_their_own_slots_and_episode_lengths():
+    cfg = training_config(**TINY)
+    v = MixtureVecEnv(cfg, ["ideal", "team_4", "team_8", "period_012"], num_envs=4, seed=0)
+    assert [e.config.n_agents for e in v.envs] == [3, 4, 8, 3]
+    assert [e.config.dt for e in v.envs] == [0.1, 0.1, 0.1, 0.12]
+    assert v.num_envs == 3 + 4 + 8 + 3 and [v.group_of(k) for k in (2, 3, 7, 15, 17)] == [0, 1, 2, 3, 3]
+    v.reset()
+    ends = np.zeros(v.num_envs, int)
+    for k in range(1, 31):
+        _, _, done, _ = v.step(np.zeros((v.num_envs, 2)))
+        ends[done & (ends == 0)] = k
+    # 3 s episodes: 30 steps at 0.1 s, 25 at 0.12 s
+    assert set(ends[:15]) == {30} and set(ends[15:]) == {25}
+    assert set(MIXTURES["protocol_train"]) <= set(MIXTURES["broad"])
+
+
 def test_mixture_is_deterministic_and_groups_differ():
     cfg = training_config(**TINY)
 

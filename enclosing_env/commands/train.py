@@ -10,7 +10,7 @@ import argparse
 import csv
 import os
 
-from ..training.sb3 import SB3_ALGORITHMS
+from ..training.sb3 import ALGORITHMS
 from ._options import (
     add_config_options,
     add_out,
@@ -29,8 +29,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     from ..training.task import DEFAULT_REWARD, EVAL_DEFAULTS, REWARDS, task_defaults
 
     p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3", help="learning library")
-    p.add_argument("--algo", default="PPO", choices=SB3_ALGORITHMS,
-                   help="algorithm: an SB3 class name (those for continuous actions); RLlib: PPO only")
+    p.add_argument("--algo", default="PPO", choices=ALGORITHMS,
+                   help="algorithm: an SB3 class name (those for continuous actions) or sb3-contrib's "
+                        "RecurrentPPO (an LSTM policy); RLlib: PPO only")
+    p.add_argument("--lstm-hidden", type=positive_int, default=64,
+                   help="with --algo RecurrentPPO: the LSTM's hidden units (actor and critic)")
     p.add_argument("--timesteps", type=positive_int, default=20_000_000, help="total agent-steps")
     p.add_argument("--seed", type=nonneg_int, default=0, help="training seed")
     p.add_argument("--reward", default=DEFAULT_REWARD, choices=sorted(REWARDS),
@@ -125,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
                     eval_seed=args.eval_seed, eval_freq=args.eval_freq, eval_max_time=args.eval_max_time,
                     checkpoint_freq=args.checkpoint_freq, tensorboard=args.tensorboard, progress=not args.quiet,
                     conditions=conditions, eval_conditions=args.eval_conditions, init_model=args.init_model,
-                    estimator=args.estimator,
+                    estimator=args.estimator, lstm_hidden=args.lstm_hidden,
                     command_scale=None if args.command_scale is None else tuple(args.command_scale))
     with (run_dir / "learning_curve.csv").open(newline="") as fh:
         last = {k: float(v) for k, v in list(csv.DictReader(fh))[-1].items()}

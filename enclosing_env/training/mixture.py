@@ -5,7 +5,9 @@ presets of ``core.config.PRESETS`` (``noisy``, ``dropout``, ``moving``, ``actuat
 ``failures``, ``stall``; not ``realistic``, whose actuation delay only the benchmark's test split
 has), the ideal world, and a few harder variants
 (``noisy_strong`` σ = 0.03, ``noisy_wide`` σ = 0.1, ``moving_walk`` / ``moving_circle`` at
-0.3 m/s, ``stall_detect``). A *mixture* is a list of them: ``parse_conditions("noisy,moving")``,
+0.3 m/s, ``stall_detect``), and other team sizes and control periods (``team_4``, ``team_8``,
+``period_008``, ``period_012``: a group's ``n_agents`` / ``dt``; its slots are its environments
+times its own team size). A *mixture* is a list of them: ``parse_conditions("noisy,moving")``,
 or a named one (``MIXTURES``, e.g. ``"world"``).
 
 ``MixtureVecEnv(config, conditions, num_envs, seed)`` splits the ``num_envs`` environments into
@@ -46,6 +48,12 @@ TRAIN_CONDITIONS: dict[str, dict[str, Any]] = {
     "moving_walk": {"target_motion": {"kind": "random_walk", "speed": 0.3}, "obs_extras": ("rates",)},
     "moving_circle": {"target_motion": {"kind": "circle", "speed": 0.3}, "obs_extras": ("rates",)},
     "stall_detect": {"failures": {"mode": "stall", "count": 1, "time": (20.0, 30.0), "detect": True}},
+    # team sizes and control periods around the default (n = 5, 0.1 s); the benchmark's test-only
+    # sizes (3, 12) and period (0.05 s) stay outside every training world
+    "team_4": {"n_agents": 4},
+    "team_8": {"n_agents": 8},
+    "period_008": {"dt": 0.08},
+    "period_012": {"dt": 0.12},
 }
 
 #: Named mixtures (``--conditions NAME``).
@@ -55,6 +63,13 @@ MIXTURES: dict[str, tuple[str, ...]] = {
               "failures", "stall_detect"),
     # sensing only
     "sensing": ("ideal", "noisy", "noisy_strong", "dropout"),
+    # the benchmark's train tasks (experiments.protocol, EnclosingBench-v1), one group each
+    "protocol_train": ("ideal", "noisy_strong", "dropout", "moving", "moving_walk", "actuators", "failures",
+                       "stall_detect"),
+    # broad domain randomisation: the train tasks, three noise levels, two more team sizes and
+    # two more control periods (the recurrent policy's mixture)
+    "broad": ("ideal", "noisy", "noisy_strong", "noisy_wide", "dropout", "moving", "moving_walk", "actuators",
+              "failures", "stall_detect", "team_4", "team_8", "period_008", "period_012"),
 }
 
 

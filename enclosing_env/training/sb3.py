@@ -12,7 +12,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +53,8 @@ class SB3Policy:
     epsilon: float
     action_scale: np.ndarray
     deterministic: bool = True
+    _memory: Any = field(default=None, init=False, repr=False)
+    _starts: np.ndarray | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def from_model(cls, model: Any, vecnormalize: Any | None, config: EnclosingConfig,
@@ -102,16 +104,47 @@ class SB3Policy:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """Physical actions for ``obs`` (any leading shape). A recurrent model steps its memory
+        once per call, per flattened robot; its memory restarts with ``reset`` or when the number
+        of robots changes."""
         obs = real_observation(obs, self.obs_mean.shape[0], "observation (the model's training layout)")
         flat = obs.reshape(-1, obs.shape[-1])
-        a, _ = self.model.predict(self.normalize(flat), deterministic=self.deterministic)
+        if self.recurrent:
+            if self._memory is None or self._starts is None or self._starts.shape[0] != flat.shape[0]:
+                self._memory, self._starts = None, np.ones(flat.shape[0], bool)
+            a, self._memory = self.model.predict(self.normalize(flat), state=self._memory,
+                                                 episode_start=self._starts, deterministic=self.deterministic)
+            self._starts = np.zeros(flat.shape[0], bool)
+        else:
+            a, _ = self.model.predict(self.normalize(flat), deterministic=self.deterministic)
         phys = np.clip(np.asarray(a, np.float64), -1.0, 1.0) * self.action_scale
         return phys.reshape(obs.shape[:-1] + (2,))
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the model keeps a memory between calls (sb3-contrib's recurrent policies)."""
+        return hasattr(self.model.policy, "lstm_actor")
+
+    def reset(self, rows: Any = None) -> None:
+        """Clear the memory of every robot (``rows`` None) or of the flattened robots a boolean
+        mask selects; a feed-forward model has none."""
+        from ..policies._common import reset_mask
+
+        robots = None if self._starts is None else int(self._starts.shape[0])
+        mask = reset_mask(rows, robots, "SB3Policy")
+        if mask is None or robots is None:
+            self._memory, self._starts = None, None
+        else:
+            self._starts = self._starts | mask  # SB3 zeroes the memory of the slots marked as starts
 
 
 #: The algorithms a run's ``"algo"`` may name: stable_baselines3's (its ``__all__``, 2.x), listed
 #: so that a run directory is checked without importing SB3 (and torch).
 SB3_ALGORITHMS: tuple[str, ...] = ("A2C", "DDPG", "PPO", "SAC", "TD3")  # continuous actions (not DQN)
+#: sb3-contrib's algorithms a run may name (``RecurrentPPO``: an LSTM actor and critic).
+CONTRIB_ALGORITHMS: tuple[str, ...] = ("RecurrentPPO",)
+#: Every algorithm a run directory may name.
+ALGORITHMS: tuple[str, ...] = SB3_ALGORITHMS + CONTRIB_ALGORITHMS
 #: The wrappers a run's config.json may ask for, outermost last (see ``load_controller``).
 WRAPPER_KEYS: tuple[str, ...] = ("safety_filter", "estimator")
 
@@ -165,8 +198,8 @@ def check_model_dir(run_dir: str | Path, model_file: str = "model.zip") -> dict[
     except ValueError as err:
         raise ValueError(f"{what}: config.json has an invalid env ({err})") from None
     algo = meta.get("algo", "PPO")
-    if not isinstance(algo, str) or algo not in SB3_ALGORITHMS:
-        raise ValueError(f"{what}: config.json has algo={safe_repr(algo)}, expected one of {SB3_ALGORITHMS}")
+    if not isinstance(algo, str) or algo not in ALGORITHMS:
+        raise ValueError(f"{what}: config.json has algo={safe_repr(algo)}, expected one of {ALGORITHMS}")
     weights = meta.get("weights_from")
     if weights is not None and (not isinstance(weights, str) or not weights):
         raise ValueError(f"{what}: config.json has weights_from={safe_repr(weights)}, expected a directory name")
@@ -242,11 +275,21 @@ def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> Non
 
 
 def _algorithm_class(name: str) -> Any:
-    if not isinstance(name, str) or name not in SB3_ALGORITHMS:  # "common" is a module of SB3, not an algorithm
-        raise ValueError(f"algo={name!r} is not an SB3 algorithm (one of {', '.join(SB3_ALGORITHMS)})")
+    if not isinstance(name, str) or name not in ALGORITHMS:  # "common" is a module of SB3, not an algorithm
+        raise ValueError(f"algo={name!r} is not an SB3 algorithm (one of {', '.join(ALGORITHMS)})")
+    if name in CONTRIB_ALGORITHMS:
+        try:
+            import sb3_contrib
+        except ImportError:  # pragma: no cover - the rl extra installs it
+            raise ValueError(f"algo={name!r} needs sb3-contrib (pip install -e .[rl])") from None
+        return getattr(sb3_contrib, name)
     import stable_baselines3 as sb3
 
     return getattr(sb3, name)
+
+
+def _is_recurrent(algo: str) -> bool:
+    return algo == "RecurrentPPO"
 
 
 # ---------------------------------------------------------------------- callbacks
@@ -385,7 +428,8 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
           log_std_init: float = -0.5, lr_schedule: str = "linear",
           conditions: Sequence[str] | str | None = None,
           eval_conditions: Sequence[str] | str | None = None, init_model: str | Path | None = None,
-          estimator: dict[str, Any] | None = None, command_scale: tuple[float, float] | None = None) -> Path:
+          estimator: dict[str, Any] | None = None, command_scale: tuple[float, float] | None = None,
+          lstm_hidden: int = 64) -> Path:
     """Train an SB3 algorithm with parameter sharing; returns the run directory.
 
     ``total_timesteps`` counts agent-steps (one per robot per environment step), as SB3 counts
@@ -401,6 +445,9 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
     ``command_scale`` (with ``estimator``): the environments' action box (v, ω) for the real
     command, when it must exceed the learner's ``config.action_scale`` (the estimator's speed-up
     around a moving target); the learner's actions keep ``config.action_scale``.
+    ``algo="RecurrentPPO"`` (sb3-contrib): an LSTM of ``lstm_hidden`` units before the actor's and
+    the critic's ``net_arch`` layers; it reads observations one instant at a time and keeps its own
+    memory, so it can learn to filter noisy readings (the policy's ``reset`` clears the memory).
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -436,19 +483,24 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
         command_scale = env_cfg.action_scale
     else:
         env_cfg = config
+    if _is_recurrent(algo) and (isinstance(lstm_hidden, bool) or not isinstance(lstm_hidden, int) or lstm_hidden < 1):
+        raise ValueError(f"lstm_hidden={lstm_hidden!r} is invalid: must be an integer >= 1")
     source = SB3Policy.load(init_model) if init_model is not None else None  # a bad directory fails here
     run_dir = prepare_output_dir(out_dir, RUN_FILES)
-    kwargs = dict(PPO_DEFAULTS) if algo == "PPO" else {}
+    kwargs = dict(PPO_DEFAULTS) if algo in ("PPO", "RecurrentPPO") else {}
     kwargs.update(algo_kwargs or {})
     lr = float(kwargs.pop("learning_rate", 3e-4))
     kwargs["learning_rate"] = (lambda p: lr * p) if lr_schedule == "linear" else lr
     policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch)}
-    if algo in ("PPO", "A2C"):
+    if algo in ("PPO", "A2C", "RecurrentPPO"):
         policy_kwargs.update(activation_fn=torch.nn.Tanh, log_std_init=log_std_init)
+    if _is_recurrent(algo):
+        policy_kwargs.update(lstm_hidden_size=int(lstm_hidden), n_lstm_layers=1)
     meta = {
         "algo": algo, "env": config.to_dict(), "total_timesteps": total_timesteps, "n_envs": n_envs,
         "seed": seed, "algo_kwargs": {**kwargs, "learning_rate": lr, "lr_schedule": lr_schedule},
         "net_arch": list(net_arch), "log_std_init": log_std_init, "eval_seed": eval_seed,
+        **({"lstm_hidden": int(lstm_hidden)} if _is_recurrent(algo) else {}),
         "eval_episodes": eval_episodes, "eval_max_time": eval_max_time,
         # the random-stream families (core.streams): no test seed can replay these episodes
         "train_split": "train", "eval_split": "validation",
@@ -472,7 +524,8 @@ def train(config: EnclosingConfig, out_dir: str | Path, *, total_timesteps: int,
         venv = EstimatedVecEnv(venv, config, est_params, command_scale)
     venv = VecMonitor(venv)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=kwargs.get("gamma", 0.99))
-    model = algo_cls("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
+    policy = "MlpLstmPolicy" if _is_recurrent(algo) else "MlpPolicy"
+    model = algo_cls(policy, venv, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
                      tensorboard_log=tensorboard, **kwargs)
     if source is not None:
         warm_start(model, venv, source, config)
