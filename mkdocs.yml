@@ -57,6 +57,7 @@ nav:
   - Results:
       - Results: results.md
       - Learned controllers (narrative): rl/learned.md
+      - Learners and learning curves: rl/learners.md
       - Robustness: robustness/robustness.md
       - Robustness headline: robustness/headline.md
       - Parameter study: study/study.md

@@ -14,6 +14,7 @@ robustness    ``enclosing-env robustness --model …ppo_n5 --policy …``     ``
 compare       ``enclosing-env compare --model …ppo_n5 --seed 7``          ``docs/rl/comparison.{csv,md}``, figures
 learned       ``python baselines/evaluate_robust.py sweep …``             ``docs/rl/robustness_learned.png``
 leaderboard   ``enclosing-env leaderboard``                               ``docs/leaderboard/*``
+learners      ``enclosing-env learners``                                  ``docs/rl/learners.md``, its figure
 ============  ==========================================================  ======================================
 
 Not regenerated here: ``docs/rl/learning_curve_world.png`` (a training run's figure: ``enclosing-env
@@ -73,6 +74,7 @@ JOBS: tuple[Job, ...] = (
         "rl", ("robustness_learned.png",), script=True),
     Job("leaderboard", ("leaderboard", "--workers", "2", "--out", "{out}", "--quiet"), "leaderboard",
         ("leaderboard.csv", "leaderboard.md", "profiles.png", "safe_success.png", "results")),
+    Job("learners", ("learners", "--out", "{out}"), "rl", ("learners.md", "learning_curves.png")),
 )
 
 
