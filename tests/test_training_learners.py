@@ -39,7 +39,7 @@ def _family(tmp_path, seeds_success, selected=None):
         (d / "model.zip").write_bytes(b"")
         meta = {"algo": "PPO", "env": EnclosingConfig().to_dict(), "seed": seed, "total_timesteps": 2000}
         if selected is not None:
-            meta["selected_timesteps"] = selected
+            meta["selected"] = {"timesteps": selected}
         dirs.append((d, meta))
         rows = [dict.fromkeys(LEARNING_CURVE_COLUMNS, 0.0) for _ in succ]
         for k, (r, s) in enumerate(zip(rows, succ)):

@@ -92,12 +92,12 @@ def _meta(path: Path) -> dict[str, Any]:
 
 
 def _selected_row(meta: dict[str, Any], curve: dict[str, np.ndarray]) -> int:
-    """The learning-curve row of the committed checkpoint: ``meta["selected_timesteps"]`` if the
+    """The learning-curve row of the committed checkpoint: ``meta["selected"]["timesteps"]`` if the
     run records it, else the row the training-time selection kept (``task.best_key``, the first
     best row, as SB3's ``best/``)."""
     from .task import best_key
 
-    at = meta.get("selected_timesteps")
+    at = (meta.get("selected") or {}).get("timesteps")
     if at is not None:
         return int(np.argmin(np.abs(curve["timesteps"] - float(at))))
     coarse = len(meta.get("eval_conditions") or ()) > 1
