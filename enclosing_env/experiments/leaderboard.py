@@ -37,7 +37,18 @@ STRONG_SCRIPTED = ("hybrid_smooth", "hybrid_safe", "moving_target")
 #: The estimator's orbit speed-up is off around a scripted law: on validation it never helped one
 #: (moving_target 56 % with it off, 25 % on; hybrid_smooth 77 / 76 %; hybrid_safe 62 / 64 %).
 SCRIPTED_ESTIMATOR = {"estimator": {"speedup": 1.0}}
-LEARNED = ("baselines/models/ppo_world",)
+#: Each committed learner family (``training.learners.LEARNERS``, every seed pooled) and the
+#: compositions it is shown in: bare and behind the filter; the fine-tuned PPO (the committed
+#: entry) and the recurrent policy also inside estimator and filter (the estimator's defaults,
+#: chosen for ``ppo_world``; docs/leaderboard/validation.md).
+LEARNED: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("baselines/models/ppo_world", ("none", "safety_filter", "estimator,safety_filter")),
+    ("baselines/models/sb3_ppo", ("none", "safety_filter")),
+    ("baselines/models/sb3_rppo", ("none", "safety_filter", "estimator,safety_filter")),
+    ("baselines/models/benchmarl_mappo", ("none", "safety_filter")),
+    ("baselines/models/benchmarl_ippo", ("none", "safety_filter")),
+    ("baselines/models/benchmarl_masac", ("none", "safety_filter")),
+)
 
 
 def rows() -> list[tuple[str, str, str | None]]:
@@ -47,8 +58,8 @@ def rows() -> list[tuple[str, str, str | None]]:
     estimator = json.dumps(SCRIPTED_ESTIMATOR, sort_keys=True)
     for p in STRONG_SCRIPTED:
         out += [(p, "safety_filter", None), (p, "estimator,safety_filter", estimator)]
-    for m in LEARNED:
-        out += [(m, "none", None), (m, "safety_filter", None), (m, "estimator,safety_filter", None)]
+    for m, wraps in LEARNED:
+        out += [(m, w, None) for w in wraps]
     return out
 
 
