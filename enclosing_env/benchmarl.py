@@ -34,10 +34,12 @@ import argparse
 import ast
 import copy
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from benchmarl.environments.common import Task, TaskClass
+from benchmarl.experiment.callback import Callback
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
@@ -143,20 +145,64 @@ class EnclosingTask(Task):
         return self.associated_class()(name=self.name, config=dict(config or {}))
 
 
+#: BenchMARL's off-policy ExperimentConfig fields for MASAC on this task, chosen for one CPU core
+#: (docstring of ``experiment``); ``experiment``'s arguments override them.
+OFF_POLICY_DEFAULTS: dict[str, Any] = dict(steps_per_batch=25, optimizer_steps=100, train_batch_size=256,
+                                           memory_size=200_000, init_random_frames=3_200, lr=3e-4)
+ALGORITHMS: tuple[str, ...] = ("mappo", "ippo", "masac")
+ON_POLICY: tuple[str, ...] = ("mappo", "ippo")
+
+
+def check_options(algorithm: str, **off_policy: Any) -> dict[str, Any]:
+    """The off-policy settings (``OFF_POLICY_DEFAULTS`` with the given ones) after checking the
+    algorithm's name and that off-policy options are not given to an on-policy algorithm."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm={algorithm!r} is invalid: must be one of {sorted(ALGORITHMS)}")
+    given = {k: v for k, v in off_policy.items() if v is not None}
+    unknown = sorted(set(given) - set(OFF_POLICY_DEFAULTS))
+    if unknown:
+        raise ValueError(f"{unknown} are not off-policy options (those are {sorted(OFF_POLICY_DEFAULTS)})")
+    if algorithm in ON_POLICY and given:
+        raise ValueError(f"{sorted(given)} are off-policy options; {algorithm} is on-policy (minibatch_iters, "
+                         "minibatch_size)")
+    return {**OFF_POLICY_DEFAULTS, **given}
+
+
 def experiment(algorithm: str = "mappo", task_config: dict[str, Any] | None = None, *, frames: int = 1_000_000,
                n_envs: int = 32, frames_per_batch: int | None = None, seed: int = 0, out: str | None = None,
-               evaluation_interval: int | None = None, evaluation_episodes: int = 32, lr: float = 3e-4,
+               evaluation_interval: int | None = None, evaluation_episodes: int = 32, lr: float | None = None,
                minibatch_iters: int = 4, minibatch_size: int = 1024, loggers: tuple[str, ...] = ("csv",),
                model_cells: tuple[int, ...] = (64, 64), checkpoint_interval: int = 0,
-               algorithm_overrides: dict[str, Any] | None = None) -> Any:
-    """A BenchMARL ``Experiment`` of MAPPO or IPPO on the enclosing task (CPU)."""
-    from benchmarl.algorithms import IppoConfig, MappoConfig
+               algorithm_overrides: dict[str, Any] | None = None, optimizer_steps: int | None = None,
+               train_batch_size: int | None = None, memory_size: int | None = None,
+               init_random_frames: int | None = None, callbacks: list[Any] | None = None) -> Any:
+    """A BenchMARL ``Experiment`` of MAPPO, IPPO or MASAC on the enclosing task (CPU).
+
+    ``frames`` count environment steps × ``n_envs`` (BenchMARL's frames; × n robots for
+    agent-steps). On-policy (MAPPO, IPPO): one batch is ``frames_per_batch`` (default
+    ``n_envs`` × the episode's steps), trained ``minibatch_iters`` epochs in minibatches of
+    ``minibatch_size`` frames; ``lr`` default 3e-4.
+
+    Off-policy (MASAC; ``OFF_POLICY_DEFAULTS``): each iteration collects ``frames_per_batch``
+    (default ``n_envs`` × 25 steps: 800 frames = 4,000 agent-steps, a quarter of an episode,
+    so the replay data stays fresh while an iteration's update cost stays small) into a replay
+    buffer of ``memory_size`` frames (200k: the last 6 episodes of all 32 environments, 1 M
+    agent-steps), then runs ``optimizer_steps`` (100) gradient steps on ``train_batch_size``
+    (256) frames drawn from it — one update per 8 frames (40 agent-steps), what one core
+    sustains at about a third of the time in updates. ``init_random_frames`` (3,200) of uniform
+    random actions prefill the buffer; ``lr`` default 3e-4, target networks soft-updated
+    (BenchMARL's polyak τ 0.005).
+
+    ``callbacks``: BenchMARL callbacks, e.g. ``ValidationCurve``.
+    """
+    from benchmarl.algorithms import IppoConfig, MappoConfig, MasacConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models import MlpConfig
 
-    algos = {"mappo": MappoConfig, "ippo": IppoConfig}
-    if algorithm not in algos:
-        raise ValueError(f"algorithm={algorithm!r} is invalid: must be one of {sorted(algos)}")
+    algos = {"mappo": MappoConfig, "ippo": IppoConfig, "masac": MasacConfig}
+    off = check_options(algorithm, optimizer_steps=optimizer_steps, train_batch_size=train_batch_size,
+                        memory_size=memory_size, init_random_frames=init_random_frames)
+    on_policy = algorithm in ON_POLICY
     task = EnclosingTask.ENCLOSING.get_task(task_config or {})
     probe = EnclosingTorchRLEnv(batch_size=1, info=False, **{k: v for k, v in (task_config or {}).items()
                                                            if k not in TASK_OPTIONS})
@@ -164,17 +210,27 @@ def experiment(algorithm: str = "mappo", task_config: dict[str, Any] | None = No
     cfg = ExperimentConfig.get_from_yaml()
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
     cfg.max_n_frames = int(frames)
-    cfg.on_policy_n_envs_per_worker = int(n_envs)
-    cfg.on_policy_collected_frames_per_batch = batch = int(frames_per_batch or n_envs * steps)
+    default_batch = n_envs * (steps if on_policy else min(steps, off["steps_per_batch"]))
+    batch = int(frames_per_batch or default_batch)
+    if on_policy:
+        cfg.on_policy_n_envs_per_worker = int(n_envs)
+        cfg.on_policy_collected_frames_per_batch = batch
+        cfg.on_policy_n_minibatch_iters = int(minibatch_iters)
+        cfg.on_policy_minibatch_size = int(min(minibatch_size, batch))
+    else:
+        cfg.off_policy_n_envs_per_worker = int(n_envs)
+        cfg.off_policy_collected_frames_per_batch = batch
+        cfg.off_policy_n_optimizer_steps = int(off["optimizer_steps"])
+        cfg.off_policy_train_batch_size = int(off["train_batch_size"])
+        cfg.off_policy_memory_size = int(off["memory_size"])
+        cfg.off_policy_init_random_frames = int(off["init_random_frames"])
     if checkpoint_interval < 0 or checkpoint_interval % batch:  # BenchMARL's own check comes after out/ exists
         raise ValueError(f"checkpoint_interval={checkpoint_interval!r} is invalid: must be 0 (only at the end) or a "
                          f"multiple of the frames per batch, {batch} (frames_per_batch, by default n_envs x "
-                         f"{steps} episode steps)")
-    cfg.on_policy_n_minibatch_iters = int(minibatch_iters)
-    cfg.on_policy_minibatch_size = int(min(minibatch_size, cfg.on_policy_collected_frames_per_batch))
-    cfg.lr = float(lr)
+                         f"{steps if on_policy else off['steps_per_batch']} steps)")
+    cfg.lr = float(lr if lr is not None else (3e-4 if on_policy else off["lr"]))
     cfg.evaluation_episodes = int(evaluation_episodes)
-    cfg.evaluation_interval = int(evaluation_interval or cfg.on_policy_collected_frames_per_batch * 10)
+    cfg.evaluation_interval = int(evaluation_interval or batch * 10)
     cfg.render = False
     cfg.loggers = list(loggers)
     cfg.create_json = "csv" in loggers
@@ -194,7 +250,7 @@ def experiment(algorithm: str = "mappo", task_config: dict[str, Any] | None = No
             raise ValueError(f"{algorithm} has no option {key!r}")
         setattr(algo, key, value)
     return Experiment(task=task, algorithm_config=algo, model_config=model, critic_model_config=copy.deepcopy(model),
-                      seed=seed, config=cfg)
+                      seed=seed, config=cfg, callbacks=callbacks)
 
 
 class TorchPolicy:
@@ -234,6 +290,202 @@ def evaluate_experiment(exp: Any, episodes: int = 200, seed: int = 0, split: str
     return summarize(evaluate(policy, cfg, episodes, seed=seed, split=split, batch_size=episodes))
 
 
+def _train_config(exp: Any) -> EnclosingConfig:
+    """The ``EnclosingConfig`` an experiment trains in."""
+    fields = {k: v for k, v in exp.task.config.items() if k not in TASK_OPTIONS}
+    return EnclosingTorchRLEnv(batch_size=1, info=False, **fields).config
+
+
+def actor_state(exp: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(state dict of the actor MLP as a plain ``torch.nn.Sequential``, its ``"actor"`` record) of
+    a BenchMARL experiment's policy, copied (``training.torch_actor`` rebuilds it without BenchMARL).
+    ``ValueError`` for a policy that is not one shared MLP with a TanhNormal head."""
+    import torch
+    from torchrl.modules import TanhNormal
+
+    state = {k: v for k, v in exp.policy.state_dict().items()  # (it also holds torch.Size metadata)
+             if torch.is_tensor(v) and k.endswith((".weight", ".bias"))}
+    prefixes = {k.rsplit(".params.", 1)[0] for k in state if ".params." in k}
+    if len(prefixes) != 1:
+        raise ValueError(f"the policy has {len(prefixes)} parameter sets ({sorted(prefixes)}); expected one shared "
+                         "actor MLP")
+    (prefix,) = prefixes
+    net = {k[len(prefix) + len(".params."):]: v.detach().clone() for k, v in state.items()
+           if k.startswith(prefix + ".params.")}
+    if any(v.dim() != (2 if k.endswith("weight") else 1) for k, v in net.items()):
+        raise ValueError("the actor's parameters have an agent axis: only a shared policy (share_policy_params) "
+                         "is exported")
+    heads = [m for m in exp.policy.modules() if getattr(m, "distribution_class", None) is not None]
+    if len(heads) != 1 or heads[0].distribution_class is not TanhNormal:
+        raise ValueError("the policy's head is not one TanhNormal (use_tanh_normal=True)")
+    kw = heads[0].distribution_kwargs
+    if kw.get("tanh_loc", False):
+        raise ValueError("the policy's TanhNormal has tanh_loc=True, which the exported actor does not map")
+    low, high = (torch.as_tensor(kw[k]).reshape(-1, 2)[0].tolist() for k in ("low", "high"))
+    weights = sorted((k for k in net if k.endswith(".weight")), key=lambda k: int(k.split(".")[0]))
+    activation = exp.model_config.activation_class.__name__.lower()
+    record = {"obs_dim": int(net[weights[0]].shape[1]), "hidden": [int(net[k].shape[0]) for k in weights[:-1]],
+              "activation": activation, "low": low, "high": high, "head": "tanh_normal"}
+    return net, record
+
+
+#: What ``export`` writes into a model directory (removed first when it is written again).
+EXPORT_FILES: tuple[str, ...] = ("actor.pt", "config.json", "learning_curve.csv", "validation.csv")
+
+
+def export(actor: tuple[dict[str, Any], dict[str, Any]], out_dir: str | Path, meta: dict[str, Any],
+           curve_dir: str | Path | None = None) -> Path:
+    """Write a model directory that needs no BenchMARL: ``actor.pt`` (``actor``: ``actor_state``'s
+    pair), ``config.json`` (``meta`` plus the ``"actor"`` record; ``meta`` must hold ``"algo"``
+    ``"benchmarl:<name>"`` and ``"env"``) and, from ``curve_dir``, ``learning_curve.csv`` and
+    ``validation.csv``. Checked by loading it back (``load_network``); returns the directory."""
+    import json
+    import shutil
+
+    import torch
+
+    from .reporting import prepare_output_dir
+    from .training.sb3 import load_network
+    from .training.torch_actor import check_actor_record
+
+    net, record = actor
+    meta = {**meta, "actor": record}
+    check_actor_record(meta, f"export to {str(out_dir)!r}")
+    if not isinstance(meta.get("env"), dict):
+        raise ValueError(f"meta['env']={meta.get('env')!r} is invalid: must be the EnclosingConfig record (to_dict)")
+    out = prepare_output_dir(out_dir, EXPORT_FILES, name="out_dir")
+    torch.save(net, out / "actor.pt")
+    (out / "config.json").write_text(json.dumps(meta, indent=2, default=str))
+    for name in ("learning_curve.csv", "validation.csv"):
+        if curve_dir is not None and (Path(curve_dir) / name).is_file():
+            shutil.copyfile(Path(curve_dir) / name, out / name)
+    load_network(out)
+    return out
+
+
+class ValidationCurve(Callback):
+    """Every ``every`` frames (and after the last batch): the project's evaluation of the current
+    policy (``TorchPolicy``, deterministic) on ``episodes`` *validation* starts (seed
+    ``experiments.protocol.VALIDATION_SEED``, in D0, ``max_time`` s: never test starts), one row
+    of ``learning_curve.csv`` (``training.task.LEARNING_CURVE_COLUMNS``; ``timesteps`` in
+    agent-steps, ``ep_rew_mean`` the unscaled return per robot of the episodes that ended in the
+    last batch) and of ``validation.csv`` (its safety figures) in ``out_dir``; keeps a copy of the
+    best actor (``actor_state``) by ``training.task.best_key`` in ``best`` / ``best_row``."""
+
+    def __init__(self, out_dir: str | Path, every: int, episodes: int = 40, seed: int | None = None,
+                 max_time: float = 40.0) -> None:
+        from .experiments.protocol import VALIDATION_SEED
+
+        super().__init__()
+        if int(every) <= 0:
+            raise ValueError(f"every={every!r} is invalid: must be a positive number of frames")
+        self.out_dir, self.every, self.episodes = Path(out_dir), int(every), int(episodes)
+        self.seed = VALIDATION_SEED if seed is None else int(seed)
+        self.max_time = float(max_time)
+        self.rows: list[dict[str, Any]] = []
+        self.val_rows: list[dict[str, Any]] = []
+        self.best: tuple[dict[str, Any], dict[str, Any]] | None = None
+        self.best_row: dict[str, Any] | None = None
+        self._next, self._t0, self._ep_rew = self.every, 0.0, float("nan")
+
+    def __getstate__(self) -> dict[str, Any]:  # BenchMARL pickles its callbacks into config.pkl
+        return {**self.__dict__, "experiment": None, "best": None}
+
+    def on_setup(self) -> None:
+        import time
+
+        self._t0 = time.perf_counter()
+
+    def on_batch_collected(self, batch: Any) -> None:
+        done = batch.get(("next", "done"))[..., 0]
+        key = ("next", GROUP, "episode_reward")
+        if done.any() and key in batch.keys(True):
+            scale = float(self.experiment.task.config.get("reward_scale") or 1.0)
+            self._ep_rew = float(batch.get(key)[done].mean()) / scale
+
+    def on_train_end(self, training_td: Any, group: str) -> None:
+        exp = self.experiment
+        last = exp.total_frames >= exp.config.get_max_n_frames(exp.on_policy)
+        if exp.total_frames >= self._next or last:
+            while self._next <= exp.total_frames:
+                self._next += self.every
+            self.evaluate()
+
+    def evaluate(self) -> dict[str, Any]:
+        """Evaluate now; append and write the rows; keep the actor if it is the best so far."""
+        import time
+
+        from .evaluation import evaluate, summarize
+        from .reporting import write_rows_csv
+        from .training.sb3 import VALIDATION_COLUMNS
+        from .training.task import LEARNING_CURVE_COLUMNS, best_key, learning_curve_row
+
+        exp = self.experiment
+        train_cfg = _train_config(exp)
+        cfg = train_cfg.replace(max_time=self.max_time, init="in_range")
+        s = summarize(evaluate(TorchPolicy(exp.policy, train_cfg), cfg, self.episodes, seed=self.seed,
+                               split="validation", batch_size=self.episodes))
+        steps = int(exp.total_frames) * train_cfg.n_agents
+        row = learning_curve_row(steps, time.perf_counter() - self._t0, self._ep_rew, s)
+        row["frames"] = int(exp.total_frames)
+        self.rows.append(row)
+        self.val_rows.append({"timesteps": steps, "condition": "rl_task", "episodes": self.episodes,
+                              "success": s["success_rate"], "success_fine": s["success_rate_fine"],
+                              "median_convergence_time": s["convergence_time_median"],
+                              "d0_exit_rate": s["d0_exit_rate"], "pair_below_5cm_rate": s["pair_below_5cm_rate"]})
+        write_rows_csv(self.rows, self.out_dir / "learning_curve.csv", LEARNING_CURVE_COLUMNS)
+        write_rows_csv(self.val_rows, self.out_dir / "validation.csv", VALIDATION_COLUMNS)
+        if self.best_row is None or best_key(row) > best_key(self.best_row):
+            self.best, self.best_row = actor_state(exp), row
+        return row
+
+
+def train(algorithm: str, task_config: dict[str, Any], out: str | Path, *, frames: int, seed: int = 0,
+          validate_every: int | None = None, validation_episodes: int = 40, validation_max_time: float = 40.0,
+          **kwargs: Any) -> Path:
+    """Train with ``ValidationCurve`` (``validate_every`` frames; default a tenth of ``frames``)
+    and export the validation-selected actor to ``out/model`` (``export``); returns that directory.
+    ``out`` also holds BenchMARL's folder and the curves; ``kwargs`` go to ``experiment``."""
+    import time
+
+    import torch
+
+    from .reporting import prepare_output_dir
+
+    check_options(algorithm, **{k: kwargs.get(k) for k in ("optimizer_steps", "train_batch_size", "memory_size",
+                                                            "init_random_frames")})
+    out = prepare_output_dir(out, ("learning_curve.csv", "validation.csv", "model"))
+    every = int(validate_every or max(1, frames // 10))
+    curve = ValidationCurve(out, every, validation_episodes, max_time=validation_max_time)
+    exp = experiment(algorithm, task_config, frames=frames, seed=seed, out=str(out / "benchmarl"),
+                     callbacks=[curve], **kwargs)
+    t0 = time.perf_counter()
+    exp.run()
+    wall = time.perf_counter() - t0
+    if curve.best is None:
+        raise ValueError("no validation evaluation ran (frames below one batch?)")
+    train_cfg = _train_config(exp)
+    n = train_cfg.n_agents
+    sel = curve.best_row
+    meta = {"algo": f"benchmarl:{algorithm}", "env": train_cfg.to_dict(), "seed": int(seed),
+            "budget": {"frames": int(exp.total_frames), "agent_steps": int(exp.total_frames) * n,
+                       "wall_s": round(wall, 1), "torch_threads": torch.get_num_threads()},
+            "total_timesteps": int(exp.total_frames) * n, "task": "RL_TASK (training.task.training_config)"
+            if all(task_config.get(k) == v for k, v in RL_TASK.items()) else "custom",
+            "task_config": {k: v for k, v in task_config.items() if k != "reward_weights"},
+            "algorithm_config": {k: v for k, v in vars(exp.algorithm_config).items()},
+            "experiment_config": {k: getattr(exp.config, k) for k in vars(exp.config)
+                                  if k.startswith("on_policy" if exp.on_policy else "off_policy")
+                                  or k in ("lr", "gamma", "max_n_frames")},
+            "model_cells": list(exp.model_config.num_cells),
+            "train_split": "train", "eval_split": "validation", "eval_seed": curve.seed,
+            "eval_episodes": curve.episodes, "eval_max_time": curve.max_time, "eval_init": "in_range",
+            "selected": {"rule": "training.task.best_key (success_fine, success, -median convergence fine)",
+                         "timesteps": sel["timesteps"], "frames": sel["frames"],
+                         "evaluation": curve.rows.index(sel), "of": len(curve.rows)}}
+    return export(curve.best, out / "model", meta, curve_dir=out)
+
+
 def _assignments(items: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
@@ -254,21 +506,33 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> None:
     ap = _Parser(prog="python -m enclosing_env.benchmarl",
-                 description="BenchMARL MAPPO / IPPO on the enclosing task (native TorchRL env)")
-    ap.add_argument("--algorithm", choices=("mappo", "ippo"), default="mappo")
+                 description="BenchMARL MAPPO / IPPO / MASAC on the enclosing task (native TorchRL env)")
+    ap.add_argument("--algorithm", choices=ALGORITHMS, default="mappo")
     ap.add_argument("--frames", type=int, default=1_000_000, help="environment frames (env steps × B)")
     ap.add_argument("--n-envs", type=int, default=32, help="environments per collection batch (B)")
-    ap.add_argument("--frames-per-batch", type=int, default=None, help="default: n_envs × episode steps")
+    ap.add_argument("--frames-per-batch", type=int, default=None,
+                    help="default: n_envs × episode steps (on-policy), n_envs × 25 (off-policy)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--lr", type=float, default=None, help="default 3e-4")
+    ap.add_argument("--threads", type=int_at_least(1), default=1, help="torch threads")
     ap.add_argument("--out", type=str, default=None, help="BenchMARL's save folder (csv logs, checkpoint)")
     ap.add_argument("--task", choices=("default", "rl"), default="rl",
                     help="rl: the project's RL task (RL_TASK, as `enclosing-env train`); default: EnclosingConfig()")
     ap.add_argument("--reward-scale", type=float, default=0.1, help="rewards × this for the learner")
     ap.add_argument("--minibatch-iters", type=int, default=4, help="PPO epochs per collected batch")
     ap.add_argument("--minibatch-size", type=int, default=1024, help="PPO minibatch (frames)")
+    ap.add_argument("--optimizer-steps", type=int_at_least(1), default=None, help="MASAC: updates per batch (100)")
+    ap.add_argument("--train-batch-size", type=int_at_least(1), default=None, help="MASAC: frames per update (256)")
+    ap.add_argument("--memory-size", type=int_at_least(1), default=None, help="MASAC: replay frames (200000)")
+    ap.add_argument("--init-random-frames", type=int_at_least(0), default=None,
+                    help="MASAC: random-action frames first (3200)")
+    ap.add_argument("--model-cells", type=str, default="64,64", help="hidden layers of actor and critic")
     ap.add_argument("--checkpoint-every", type=int_at_least(0), default=0,
                     help="frames between checkpoints, a multiple of the frames per batch (0: at the end)")
+    ap.add_argument("--validate-every", type=int_at_least(0), default=0,
+                    help="frames between validation evaluations (ValidationCurve; needs --out): learning_curve.csv, "
+                         "validation.csv and the selected actor exported to OUT/model (0: none)")
+    ap.add_argument("--val-episodes", type=int_at_least(1), default=40, help="validation starts per evaluation")
     ap.add_argument("--eval-episodes", type=int, default=0,
                     help="after training, evaluate on this many held-out test starts (seed 0) and print it")
     ap.add_argument("--algo-set", action="append", default=[], metavar="KEY=VALUE",
@@ -276,14 +540,27 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="an EnclosingConfig field (repeatable), e.g. --set max_time=20")
     args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
     fields: dict[str, Any] = dict(RL_TASK) if args.task == "rl" else {}
     fields["reward_scale"] = args.reward_scale
     fields.update(_assignments(args.set))
+    kwargs = dict(n_envs=args.n_envs, frames_per_batch=args.frames_per_batch, lr=args.lr,
+                  checkpoint_interval=args.checkpoint_every, minibatch_iters=args.minibatch_iters,
+                  minibatch_size=args.minibatch_size, algorithm_overrides=_assignments(args.algo_set),
+                  optimizer_steps=args.optimizer_steps, train_batch_size=args.train_batch_size,
+                  memory_size=args.memory_size, init_random_frames=args.init_random_frames)
     try:  # a bad value is one line, as argparse's own errors, before anything is written
-        exp = experiment(args.algorithm, fields, frames=args.frames, n_envs=args.n_envs,
-                         frames_per_batch=args.frames_per_batch, seed=args.seed, out=args.out, lr=args.lr,
-                         checkpoint_interval=args.checkpoint_every, minibatch_iters=args.minibatch_iters,
-                         minibatch_size=args.minibatch_size, algorithm_overrides=_assignments(args.algo_set))
+        kwargs["model_cells"] = tuple(int(c) for c in args.model_cells.split(","))
+        if args.validate_every:
+            if args.out is None:
+                raise ValueError("--validate-every needs --out (where the curves and the model go)")
+            model = train(args.algorithm, fields, args.out, frames=args.frames, seed=args.seed,
+                          validate_every=args.validate_every, validation_episodes=args.val_episodes, **kwargs)
+            print(f"validation-selected actor exported to {model}")
+            return
+        exp = experiment(args.algorithm, fields, frames=args.frames, seed=args.seed, out=args.out, **kwargs)
     except ValueError as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     exp.run()

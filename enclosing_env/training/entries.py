@@ -37,9 +37,9 @@ class ModelRun:
     composition: Composition = ()
 
     def build(self, task: Task) -> tuple[Any, EnclosingConfig]:
-        from .sb3 import SB3Policy
+        from .sb3 import load_network
 
-        net = SB3Policy.load(self.model_dir)
+        net = load_network(self.model_dir)
         world = task.config(net.train_config)  # type: ignore[attr-defined]
         ctrl, cfg = compose(net, world, self.composition)
         return ctrl, evaluation_config(cfg)

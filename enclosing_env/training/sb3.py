@@ -22,6 +22,7 @@ from ..core.config import EnclosingConfig, action_box, safe_repr
 from ..policies.base import real_observation
 from ..reporting import prepare_output_dir, write_rows_csv
 from .task import EVAL_DEFAULTS, LEARNING_CURVE_COLUMNS, best_key, evaluation_config, learning_curve_row
+from .torch_actor import ACTOR_FILE, check_actor_record, is_benchmarl
 
 #: What a run directory holds (removed first when a run is repeated into the same directory).
 RUN_FILES: tuple[str, ...] = ("model.zip", "vecnormalize.pkl", "config.json", "learning_curve.csv",
@@ -165,7 +166,10 @@ def check_model_dir(run_dir: str | Path, model_file: str = "model.zip") -> dict[
     except ValueError as err:
         raise ValueError(f"{what}: config.json has an invalid env ({err})") from None
     algo = meta.get("algo", "PPO")
-    if not isinstance(algo, str) or algo not in SB3_ALGORITHMS:
+    if is_benchmarl(algo):  # a BenchMARL actor (training.torch_actor): actor.pt, not model.zip
+        check_actor_record(meta, what)
+        model_file = ACTOR_FILE if model_file == "model.zip" else model_file
+    elif not isinstance(algo, str) or algo not in SB3_ALGORITHMS:
         raise ValueError(f"{what}: config.json has algo={safe_repr(algo)}, expected one of {SB3_ALGORITHMS}")
     weights = meta.get("weights_from")
     if weights is not None and (not isinstance(weights, str) or not weights):
@@ -220,8 +224,21 @@ def load_controller(run_dir: str | Path, deterministic: bool = True) -> Any:
     evaluate it in: the filter's adds the nearest-robot group) and ``run_meta``. ``ValueError`` if
     it is not a trained model or the parameters are bad (``check_model_dir``: all of it is checked
     before SB3 is imported)."""
-    pol = SB3Policy.load(run_dir, deterministic=deterministic)
+    pol = load_network(run_dir, deterministic=deterministic)
     return _wrapped(pol, pol.run_meta, str(run_dir))  # type: ignore[attr-defined]
+
+
+def load_network(run_dir: str | Path, deterministic: bool = True) -> Any:
+    """The bare network of a model directory: its ``SB3Policy``, or for a BenchMARL run
+    (``"algo": "benchmarl:…"``) its ``training.torch_actor.TorchActorPolicy`` (deterministic only)."""
+    if not is_benchmarl(check_model_dir(run_dir).get("algo")):
+        return SB3Policy.load(run_dir, deterministic=deterministic)
+    if not deterministic:
+        raise ValueError(f"deterministic={deterministic!r} is invalid for {str(run_dir)!r}: a BenchMARL actor is "
+                         "loaded with its deterministic action only")
+    from .torch_actor import TorchActorPolicy
+
+    return TorchActorPolicy.load(run_dir)
 
 
 def check_held_out(meta: dict[str, Any], seed: int, what: str = "--seed") -> None:
