@@ -34,12 +34,10 @@ import argparse
 import ast
 import copy
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from benchmarl.environments.common import Task, TaskClass
-from benchmarl.experiment.callback import Callback
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
@@ -283,14 +281,13 @@ def evaluate_experiment(exp: Any, episodes: int = 200, seed: int = 0, split: str
     (default: the held-out test starts, seed 0), in the task's configuration."""
     from .evaluation import evaluate, summarize
 
-    fields = {k: v for k, v in exp.task.config.items() if k not in TASK_OPTIONS}
-    train_cfg = EnclosingTorchRLEnv(batch_size=1, info=False, **fields).config
+    train_cfg = train_config(exp)
     cfg = train_cfg.replace(max_time=60.0, init="in_range")  # the tables' episodes: 60 s, starts in D0
     policy = TorchPolicy(exp.policy, train_cfg)
     return summarize(evaluate(policy, cfg, episodes, seed=seed, split=split, batch_size=episodes))
 
 
-def _train_config(exp: Any) -> EnclosingConfig:
+def train_config(exp: Any) -> EnclosingConfig:
     """The ``EnclosingConfig`` an experiment trains in."""
     fields = {k: v for k, v in exp.task.config.items() if k not in TASK_OPTIONS}
     return EnclosingTorchRLEnv(batch_size=1, info=False, **fields).config
@@ -329,163 +326,6 @@ def actor_state(exp: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     return net, record
 
 
-#: What ``export`` writes into a model directory (removed first when it is written again).
-EXPORT_FILES: tuple[str, ...] = ("actor.pt", "config.json", "learning_curve.csv", "validation.csv")
-
-
-def export(actor: tuple[dict[str, Any], dict[str, Any]], out_dir: str | Path, meta: dict[str, Any],
-           curve_dir: str | Path | None = None) -> Path:
-    """Write a model directory that needs no BenchMARL: ``actor.pt`` (``actor``: ``actor_state``'s
-    pair), ``config.json`` (``meta`` plus the ``"actor"`` record; ``meta`` must hold ``"algo"``
-    ``"benchmarl:<name>"`` and ``"env"``) and, from ``curve_dir``, ``learning_curve.csv`` and
-    ``validation.csv``. Checked by loading it back (``load_network``); returns the directory."""
-    import json
-    import shutil
-
-    import torch
-
-    from .reporting import prepare_output_dir
-    from .training.sb3 import load_network
-    from .training.torch_actor import check_actor_record
-
-    net, record = actor
-    meta = {**meta, "actor": record}
-    check_actor_record(meta, f"export to {str(out_dir)!r}")
-    if not isinstance(meta.get("env"), dict):
-        raise ValueError(f"meta['env']={meta.get('env')!r} is invalid: must be the EnclosingConfig record (to_dict)")
-    out = prepare_output_dir(out_dir, EXPORT_FILES, name="out_dir")
-    torch.save(net, out / "actor.pt")
-    (out / "config.json").write_text(json.dumps(meta, indent=2, default=str))
-    for name in ("learning_curve.csv", "validation.csv"):
-        if curve_dir is not None and (Path(curve_dir) / name).is_file():
-            shutil.copyfile(Path(curve_dir) / name, out / name)
-    load_network(out)
-    return out
-
-
-class ValidationCurve(Callback):
-    """Every ``every`` frames (and after the last batch): the project's evaluation of the current
-    policy (``TorchPolicy``, deterministic) on ``episodes`` *validation* starts (seed
-    ``experiments.protocol.VALIDATION_SEED``, in D0, ``max_time`` s: never test starts), one row
-    of ``learning_curve.csv`` (``training.task.LEARNING_CURVE_COLUMNS``; ``timesteps`` in
-    agent-steps, ``ep_rew_mean`` the unscaled return per robot of the episodes that ended in the
-    last batch) and of ``validation.csv`` (its safety figures) in ``out_dir``; keeps a copy of the
-    best actor (``actor_state``) by ``training.task.best_key`` in ``best`` / ``best_row``."""
-
-    def __init__(self, out_dir: str | Path, every: int, episodes: int = 40, seed: int | None = None,
-                 max_time: float = 40.0) -> None:
-        from .experiments.protocol import VALIDATION_SEED
-
-        super().__init__()
-        if int(every) <= 0:
-            raise ValueError(f"every={every!r} is invalid: must be a positive number of frames")
-        self.out_dir, self.every, self.episodes = Path(out_dir), int(every), int(episodes)
-        self.seed = VALIDATION_SEED if seed is None else int(seed)
-        self.max_time = float(max_time)
-        self.rows: list[dict[str, Any]] = []
-        self.val_rows: list[dict[str, Any]] = []
-        self.best: tuple[dict[str, Any], dict[str, Any]] | None = None
-        self.best_row: dict[str, Any] | None = None
-        self._next, self._t0, self._ep_rew = self.every, 0.0, float("nan")
-
-    def __getstate__(self) -> dict[str, Any]:  # BenchMARL pickles its callbacks into config.pkl
-        return {**self.__dict__, "experiment": None, "best": None}
-
-    def on_setup(self) -> None:
-        import time
-
-        self._t0 = time.perf_counter()
-
-    def on_batch_collected(self, batch: Any) -> None:
-        done = batch.get(("next", "done"))[..., 0]
-        key = ("next", GROUP, "episode_reward")
-        if done.any() and key in batch.keys(True):
-            scale = float(self.experiment.task.config.get("reward_scale") or 1.0)
-            self._ep_rew = float(batch.get(key)[done].mean()) / scale
-
-    def on_train_end(self, training_td: Any, group: str) -> None:
-        exp = self.experiment
-        last = exp.total_frames >= exp.config.get_max_n_frames(exp.on_policy)
-        if exp.total_frames >= self._next or last:
-            while self._next <= exp.total_frames:
-                self._next += self.every
-            self.evaluate()
-
-    def evaluate(self) -> dict[str, Any]:
-        """Evaluate now; append and write the rows; keep the actor if it is the best so far."""
-        import time
-
-        from .evaluation import evaluate, summarize
-        from .reporting import write_rows_csv
-        from .training.sb3 import VALIDATION_COLUMNS
-        from .training.task import LEARNING_CURVE_COLUMNS, best_key, learning_curve_row
-
-        exp = self.experiment
-        train_cfg = _train_config(exp)
-        cfg = train_cfg.replace(max_time=self.max_time, init="in_range")
-        s = summarize(evaluate(TorchPolicy(exp.policy, train_cfg), cfg, self.episodes, seed=self.seed,
-                               split="validation", batch_size=self.episodes))
-        steps = int(exp.total_frames) * train_cfg.n_agents
-        row = learning_curve_row(steps, time.perf_counter() - self._t0, self._ep_rew, s)
-        row["frames"] = int(exp.total_frames)
-        self.rows.append(row)
-        self.val_rows.append({"timesteps": steps, "condition": "rl_task", "episodes": self.episodes,
-                              "success": s["success_rate"], "success_fine": s["success_rate_fine"],
-                              "median_convergence_time": s["convergence_time_median"],
-                              "d0_exit_rate": s["d0_exit_rate"], "pair_below_5cm_rate": s["pair_below_5cm_rate"]})
-        write_rows_csv(self.rows, self.out_dir / "learning_curve.csv", LEARNING_CURVE_COLUMNS)
-        write_rows_csv(self.val_rows, self.out_dir / "validation.csv", VALIDATION_COLUMNS)
-        if self.best_row is None or best_key(row) > best_key(self.best_row):
-            self.best, self.best_row = actor_state(exp), row
-        return row
-
-
-def train(algorithm: str, task_config: dict[str, Any], out: str | Path, *, frames: int, seed: int = 0,
-          validate_every: int | None = None, validation_episodes: int = 40, validation_max_time: float = 40.0,
-          **kwargs: Any) -> Path:
-    """Train with ``ValidationCurve`` (``validate_every`` frames; default a tenth of ``frames``)
-    and export the validation-selected actor to ``out/model`` (``export``); returns that directory.
-    ``out`` also holds BenchMARL's folder and the curves; ``kwargs`` go to ``experiment``."""
-    import time
-
-    import torch
-
-    from .reporting import prepare_output_dir
-
-    check_options(algorithm, **{k: kwargs.get(k) for k in ("optimizer_steps", "train_batch_size", "memory_size",
-                                                            "init_random_frames")})
-    out = prepare_output_dir(out, ("learning_curve.csv", "validation.csv", "model"))
-    every = int(validate_every or max(1, frames // 10))
-    curve = ValidationCurve(out, every, validation_episodes, max_time=validation_max_time)
-    exp = experiment(algorithm, task_config, frames=frames, seed=seed, out=str(out / "benchmarl"),
-                     callbacks=[curve], **kwargs)
-    t0 = time.perf_counter()
-    exp.run()
-    wall = time.perf_counter() - t0
-    if curve.best is None:
-        raise ValueError("no validation evaluation ran (frames below one batch?)")
-    train_cfg = _train_config(exp)
-    n = train_cfg.n_agents
-    sel = curve.best_row
-    meta = {"algo": f"benchmarl:{algorithm}", "env": train_cfg.to_dict(), "seed": int(seed),
-            "budget": {"frames": int(exp.total_frames), "agent_steps": int(exp.total_frames) * n,
-                       "wall_s": round(wall, 1), "torch_threads": torch.get_num_threads()},
-            "total_timesteps": int(exp.total_frames) * n, "task": "RL_TASK (training.task.training_config)"
-            if all(task_config.get(k) == v for k, v in RL_TASK.items()) else "custom",
-            "task_config": {k: v for k, v in task_config.items() if k != "reward_weights"},
-            "algorithm_config": {k: v for k, v in vars(exp.algorithm_config).items()},
-            "experiment_config": {k: getattr(exp.config, k) for k in vars(exp.config)
-                                  if k.startswith("on_policy" if exp.on_policy else "off_policy")
-                                  or k in ("lr", "gamma", "max_n_frames")},
-            "model_cells": list(exp.model_config.num_cells),
-            "train_split": "train", "eval_split": "validation", "eval_seed": curve.seed,
-            "eval_episodes": curve.episodes, "eval_max_time": curve.max_time, "eval_init": "in_range",
-            "selected": {"rule": "training.task.best_key (success_fine, success, -median convergence fine)",
-                         "timesteps": sel["timesteps"], "frames": sel["frames"],
-                         "evaluation": curve.rows.index(sel), "of": len(curve.rows)}}
-    return export(curve.best, out / "model", meta, curve_dir=out)
-
-
 def _assignments(items: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
@@ -504,9 +344,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = _Parser(prog="python -m enclosing_env.benchmarl",
-                 description="BenchMARL MAPPO / IPPO / MASAC on the enclosing task (native TorchRL env)")
+def parser(prog: str = "python -m enclosing_env.benchmarl") -> argparse.ArgumentParser:
+    """The command's options (``training.benchmarl_train`` adds the validation and export ones)."""
+    ap = _Parser(prog=prog, description="BenchMARL MAPPO / IPPO / MASAC on the enclosing task (native TorchRL env)")
     ap.add_argument("--algorithm", choices=ALGORITHMS, default="mappo")
     ap.add_argument("--frames", type=int, default=1_000_000, help="environment frames (env steps × B)")
     ap.add_argument("--n-envs", type=int, default=32, help="environments per collection batch (B)")
@@ -526,40 +366,44 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--memory-size", type=int_at_least(1), default=None, help="MASAC: replay frames (200000)")
     ap.add_argument("--init-random-frames", type=int_at_least(0), default=None,
                     help="MASAC: random-action frames first (3200)")
-    ap.add_argument("--model-cells", type=str, default="64,64", help="hidden layers of actor and critic")
+    ap.add_argument("--model-cells", type=str, default="64,64", help="hidden layers of actor and critic, e.g. 64,64")
     ap.add_argument("--checkpoint-every", type=int_at_least(0), default=0,
                     help="frames between checkpoints, a multiple of the frames per batch (0: at the end)")
-    ap.add_argument("--validate-every", type=int_at_least(0), default=0,
-                    help="frames between validation evaluations (ValidationCurve; needs --out): learning_curve.csv, "
-                         "validation.csv and the selected actor exported to OUT/model (0: none)")
-    ap.add_argument("--val-episodes", type=int_at_least(1), default=40, help="validation starts per evaluation")
-    ap.add_argument("--eval-episodes", type=int, default=0,
-                    help="after training, evaluate on this many held-out test starts (seed 0) and print it")
     ap.add_argument("--algo-set", action="append", default=[], metavar="KEY=VALUE",
                     help="a BenchMARL algorithm option (repeatable), e.g. --algo-set lmbda=0.95")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="an EnclosingConfig field (repeatable), e.g. --set max_time=20")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def task_and_options(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(task config, ``experiment`` keyword arguments) of parsed options; sets torch's threads.
+    ``ValueError`` for a bad ``--model-cells``."""
     import torch
 
     torch.set_num_threads(args.threads)
     fields: dict[str, Any] = dict(RL_TASK) if args.task == "rl" else {}
     fields["reward_scale"] = args.reward_scale
     fields.update(_assignments(args.set))
-    kwargs = dict(n_envs=args.n_envs, frames_per_batch=args.frames_per_batch, lr=args.lr,
+    try:
+        cells = tuple(int(c) for c in args.model_cells.split(","))
+    except ValueError:
+        raise ValueError(f"--model-cells {args.model_cells!r} is invalid: must be integers, e.g. 64,64") from None
+    kwargs = dict(n_envs=args.n_envs, frames_per_batch=args.frames_per_batch, lr=args.lr, model_cells=cells,
                   checkpoint_interval=args.checkpoint_every, minibatch_iters=args.minibatch_iters,
                   minibatch_size=args.minibatch_size, algorithm_overrides=_assignments(args.algo_set),
                   optimizer_steps=args.optimizer_steps, train_batch_size=args.train_batch_size,
                   memory_size=args.memory_size, init_random_frames=args.init_random_frames)
+    return fields, kwargs
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = parser()
+    ap.add_argument("--eval-episodes", type=int, default=0,
+                    help="after training, evaluate on this many held-out test starts (seed 0) and print it")
+    args = ap.parse_args(argv)
     try:  # a bad value is one line, as argparse's own errors, before anything is written
-        kwargs["model_cells"] = tuple(int(c) for c in args.model_cells.split(","))
-        if args.validate_every:
-            if args.out is None:
-                raise ValueError("--validate-every needs --out (where the curves and the model go)")
-            model = train(args.algorithm, fields, args.out, frames=args.frames, seed=args.seed,
-                          validate_every=args.validate_every, validation_episodes=args.val_episodes, **kwargs)
-            print(f"validation-selected actor exported to {model}")
-            return
+        fields, kwargs = task_and_options(args)
         exp = experiment(args.algorithm, fields, frames=args.frames, seed=args.seed, out=args.out, **kwargs)
     except ValueError as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")

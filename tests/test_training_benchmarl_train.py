@@ -1,5 +1,6 @@
-"""``enclosing_env.benchmarl``: short runs of each learner with the validation curve and export,
-the exported actor equal to BenchMARL's deterministic policy, and refusals."""
+"""``training.benchmarl_train`` (and ``enclosing_env.benchmarl``'s MASAC): short runs of each learner
+with the validation curve and export, the exported actor equal to BenchMARL's deterministic policy,
+and refusals."""
 
 from __future__ import annotations
 
@@ -13,16 +14,8 @@ pytest.importorskip("benchmarl")
 
 import torch  # noqa: E402
 
-from enclosing_env.benchmarl import (  # noqa: E402
-    RL_TASK,
-    TorchPolicy,
-    ValidationCurve,
-    _train_config,
-    actor_state,
-    experiment,
-    export,
-    train,
-)
+from enclosing_env.benchmarl import RL_TASK, TorchPolicy, actor_state, experiment, train_config  # noqa: E402
+from enclosing_env.training.benchmarl_train import ValidationCurve, export, main, train  # noqa: E402
 from enclosing_env.training.sb3 import load_controller, load_network  # noqa: E402
 from enclosing_env.training.task import LEARNING_CURVE_COLUMNS  # noqa: E402
 from enclosing_env.training.torch_actor import TorchActorPolicy  # noqa: E402
@@ -71,7 +64,7 @@ def test_the_exported_actor_acts_as_benchmarls_deterministic_policy(algorithm, t
     with torch.no_grad():
         last = [p for n, p in exp.policy.named_parameters() if n.endswith("weight")][-1]
         last.mul_(40.0)
-    cfg = _train_config(exp)
+    cfg = train_config(exp)
     model = export(actor_state(exp), tmp_path / "m", {"algo": f"benchmarl:{algorithm}", "env": cfg.to_dict(),
                                                       "seed": 0})
     loaded = TorchActorPolicy.load(model)
@@ -128,18 +121,23 @@ def _tiny_env_record() -> dict:
 
 
 def test_main_trains_validates_and_exports(tmp_path, capsys):
-    from enclosing_env.benchmarl import main
-
     main(["--algorithm", "ippo", "--frames", "80", "--n-envs", "4", "--set", "max_time=2.0", "--set", "n_agents=3",
           "--minibatch-iters", "1", "--minibatch-size", "40", "--model-cells", "8", "--validate-every", "80",
-          "--val-episodes", "2", "--out", str(tmp_path / "o")])
+          "--val-episodes", "2", "--out", str(tmp_path / "o")])  # RL_TASK with 3 robots, 2 s
     assert "exported to" in capsys.readouterr().out
     assert load_network(tmp_path / "o" / "model").run_meta["actor"]["hidden"] == [8]
 
 
-def test_main_refuses_validation_without_out(capsys):
-    from enclosing_env.benchmarl import main
-
+@pytest.mark.parametrize("argv, message", [
+    (["--frames", "80"], "--out is required"),
+    (["--out", "o", "--model-cells", "6x6"], "--model-cells '6x6' is invalid"),
+    (["--out", "o", "--validate-every", "0"], "argument --validate-every: must be a positive integer, got 0"),
+    (["--out", "o", "--algorithm", "ippo", "--memory-size", "5"], "are off-policy options; ippo is on-policy"),
+])
+def test_main_refuses_bad_options_in_one_line_before_writing(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as stop:
-        main(["--validate-every", "80", "--frames", "80"])
-    assert stop.value.code == 2 and "--validate-every needs --out" in capsys.readouterr().err
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 2 and len(err) == 1 and message in err[0]
+    assert not (tmp_path / "o").exists()
