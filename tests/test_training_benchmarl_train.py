@@ -141,3 +141,21 @@ def test_main_refuses_bad_options_in_one_line_before_writing(argv, message, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert stop.value.code == 2 and len(err) == 1 and message in err[0]
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("coarse_first, kept", [(True, 0), (False, 1)])
+def test_the_kept_actor_follows_best_key_coarse_first_by_default(coarse_first, kept, tmp_path, monkeypatch):
+    import enclosing_env.evaluation as evaluation
+
+    real = evaluation.summarize
+    crafted = iter([dict(success_rate=1.0, success_rate_fine=0.0, d0_exit_rate=0.0),
+                    dict(success_rate=0.05, success_rate_fine=0.05, d0_exit_rate=0.92)])
+    monkeypatch.setattr(evaluation, "summarize", lambda cols: {**real(cols), **next(crafted)})
+    curve = ValidationCurve(tmp_path, every=80, episodes=2, max_time=1.0, coarse_first=coarse_first)
+    exp = experiment("mappo", TINY, frames=160, n_envs=4, out=str(tmp_path / "b"), callbacks=[curve],
+                     **_small("mappo"))
+    exp.run()
+    assert curve.best_row is curve.rows[kept]
+    final = actor_state(exp)[0]
+    same = all(torch.equal(final[k], v) for k, v in curve.best[0].items())
+    assert same == (kept == 1)  # the kept copy is the actor as it was at that evaluation

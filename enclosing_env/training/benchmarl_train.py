@@ -76,10 +76,16 @@ class ValidationCurve(Callback):
     of ``learning_curve.csv`` (``training.task.LEARNING_CURVE_COLUMNS``; ``timesteps`` in
     agent-steps, ``ep_rew_mean`` the unscaled return per robot of the episodes that ended in the
     last batch) and of ``validation.csv`` (its safety figures) in ``out_dir``; keeps a copy of the
-    best actor (``actor_state``) by ``training.task.best_key`` in ``best`` / ``best_row``."""
+    best actor (``actor_state``) by ``training.task.best_key`` in ``best`` / ``best_row``.
+
+    ``coarse_first`` (default): ``best_key``'s order with success at tol first, then at tol_fine,
+    then the fastest convergence. BenchMARL's learners stay near 0 % at tol_fine on this task (the
+    fine-first order then picks among a few lucky episodes: on validation, MAPPO's seed 0 had
+    5 % fine and 5 % coarse success with 92 % of episodes leaving D0 ranked above 100 % coarse
+    with none), and the issue's goal is stated at tol."""
 
     def __init__(self, out_dir: str | Path, every: int, episodes: int = 40, seed: int | None = None,
-                 max_time: float = 40.0) -> None:
+                 max_time: float = 40.0, coarse_first: bool = True) -> None:
         from ..experiments.protocol import VALIDATION_SEED
 
         super().__init__()
@@ -87,7 +93,7 @@ class ValidationCurve(Callback):
             raise ValueError(f"every={every!r} is invalid: must be a positive number of frames")
         self.out_dir, self.every, self.episodes = Path(out_dir), int(every), int(episodes)
         self.seed = VALIDATION_SEED if seed is None else int(seed)
-        self.max_time = float(max_time)
+        self.max_time, self.coarse_first = float(max_time), bool(coarse_first)
         self.rows: list[dict[str, Any]] = []
         self.val_rows: list[dict[str, Any]] = []
         self.best: tuple[dict[str, Any], dict[str, Any]] | None = None
@@ -141,14 +147,14 @@ class ValidationCurve(Callback):
                               "d0_exit_rate": s["d0_exit_rate"], "pair_below_5cm_rate": s["pair_below_5cm_rate"]})
         write_rows_csv(self.rows, self.out_dir / "learning_curve.csv", LEARNING_CURVE_COLUMNS)
         write_rows_csv(self.val_rows, self.out_dir / "validation.csv", VALIDATION_COLUMNS)
-        if self.best_row is None or best_key(row) > best_key(self.best_row):
+        if self.best_row is None or best_key(row, self.coarse_first) > best_key(self.best_row, self.coarse_first):
             self.best, self.best_row = actor_state(exp), row
         return row
 
 
 def train(algorithm: str, task_config: dict[str, Any], out: str | Path, *, frames: int, seed: int = 0,
           validate_every: int | None = None, validation_episodes: int = 40, validation_max_time: float = 40.0,
-          **kwargs: Any) -> Path:
+          coarse_first: bool = True, **kwargs: Any) -> Path:
     """Train with ``ValidationCurve`` (``validate_every`` frames; default a tenth of ``frames``)
     and export the validation-selected actor to ``out/model`` (``export``); returns that directory.
     ``out`` also holds BenchMARL's folder and the curves; ``kwargs`` go to ``experiment``."""
@@ -162,7 +168,7 @@ def train(algorithm: str, task_config: dict[str, Any], out: str | Path, *, frame
                                                             "init_random_frames")})
     out = prepare_output_dir(out, ("learning_curve.csv", "validation.csv", "model"))
     every = int(validate_every or max(1, frames // 10))
-    curve = ValidationCurve(out, every, validation_episodes, max_time=validation_max_time)
+    curve = ValidationCurve(out, every, validation_episodes, max_time=validation_max_time, coarse_first=coarse_first)
     exp = experiment(algorithm, task_config, frames=frames, seed=seed, out=str(out / "benchmarl"),
                      callbacks=[curve], **kwargs)
     t0 = time.perf_counter()
@@ -186,9 +192,10 @@ def train(algorithm: str, task_config: dict[str, Any], out: str | Path, *, frame
             "model_cells": list(exp.model_config.num_cells),
             "train_split": "train", "eval_split": "validation", "eval_seed": curve.seed,
             "eval_episodes": curve.episodes, "eval_max_time": curve.max_time, "eval_init": "in_range",
-            "selected": {"rule": "training.task.best_key (success_fine, success, -median convergence fine)",
+            "selected": {"rule": f"training.task.best_key(coarse_first={curve.coarse_first})",
                          "timesteps": sel["timesteps"], "frames": sel["frames"],
-                         "evaluation": curve.rows.index(sel), "of": len(curve.rows)}}
+                         "evaluation": curve.rows.index(sel), "of": len(curve.rows),
+                         "validation": curve.val_rows[curve.rows.index(sel)]}}
     return export(curve.best, out / "model", meta, curve_dir=out)
 
 
@@ -197,13 +204,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--validate-every", type=_positive, default=None,
                     help="frames between validation evaluations (default: a tenth of --frames)")
     ap.add_argument("--val-episodes", type=_positive, default=40, help="validation starts per evaluation")
+    ap.add_argument("--select", choices=("coarse", "fine"), default="coarse",
+                    help="best_key's order: success at tol first (coarse) or at tol_fine first (fine)")
     args = ap.parse_args(argv)
     try:  # a bad value is one line, before anything is written
         if args.out is None:
             raise ValueError("--out is required (where the curves and the model go)")
         fields, kwargs = task_and_options(args)
         model = train(args.algorithm, fields, args.out, frames=args.frames, seed=args.seed,
-                      validate_every=args.validate_every, validation_episodes=args.val_episodes, **kwargs)
+                      validate_every=args.validate_every, validation_episodes=args.val_episodes,
+                      coarse_first=args.select == "coarse", **kwargs)
     except ValueError as err:
         ap.exit(2, f"{ap.prog}: error: {err}\n")
     print(f"validation-selected actor exported to {model}")
