@@ -6,14 +6,20 @@ any ``Task`` enum, though, and that is what this module provides: ``EnclosingTas
 (its ``TaskClass`` builds ``EnclosingTorchRLEnv`` with ``num_envs`` as the batch size, one group
 ``"robots"``, the global ``"state"`` for MAPPO's centralised critic).
 
-One command runs MAPPO or IPPO::
+One command runs MAPPO, IPPO or MASAC (``experiment``'s docstring has the off-policy settings)::
 
-    # the documented run (about 26 min on 2 shared cores): 320k frames = 1.6 M agent-steps, then
-    # 200 held-out test starts (seed 0, in D0, 60 s): 100 % success at tol 0.05, 0 % at tol 0.01
+    # measured on one core (torch threads 1): MAPPO 1.3 s per 12,800-frame iteration with 4 epochs
+    # of 1024-frame minibatches, 1.7 s with 6 epochs of 512 (2 M frames = 10 M agent-steps in about
+    # 4.5 min); MASAC about 1 s per 800-frame iteration of 100 updates
     python -m enclosing_env.benchmarl --algorithm mappo --frames 320000 --n-envs 32 --seed 0 \
         --minibatch-iters 6 --minibatch-size 512 --algo-set scale_mapping=biased_softplus_0.5 \
-        --algo-set lmbda=0.95 --checkpoint-every 64000 --eval-episodes 200 --out runs/benchmarl_mappo
-    python -m enclosing_env.benchmarl --algorithm ippo --frames 200000 --n-envs 64 --set max_time=20
+        --algo-set lmbda=0.95 --checkpoint-every 64000 --out runs/benchmarl_mappo
+    python -m enclosing_env.benchmarl --algorithm masac --frames 280000 --out runs/benchmarl_masac
+
+Validation curves, selection and a model directory that needs no BenchMARL are
+``enclosing_env.training.benchmarl_train``'s (same options, plus ``--validate-every``).
+``--eval-episodes N`` scores the final policy on held-out *test* starts: that is for reporting,
+never for choosing.
 
 (``--set FIELD=VALUE`` sets an ``EnclosingConfig`` field; values are read as Python literals.)
 From Python::
