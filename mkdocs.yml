@@ -61,6 +61,7 @@ nav:
       - Robustness headline: robustness/headline.md
       - Parameter study: study/study.md
       - Learned controllers: rl/comparison.md
+      - BenchMARL learners: rl/benchmarl.md
   - API reference:
       - Environment: api/env.md
       - Configuration: api/config.md
