@@ -72,3 +72,4 @@ nav:
   - Log:
       - 2026-12-24 benchmark protocol: log/2026-12-24-benchmark-protocol.md
       - 2026-12-24 onboard tuning: log/2026-12-24-onboard-tuning.md
+      - 2026-12-24 learners: log/2026-12-24-learners.md

@@ -70,7 +70,8 @@ def test_summary_reads_the_selected_row_of_every_seed(tmp_path):
 def test_page_and_figure_of_a_family(tmp_path):
     fam = _family(tmp_path, [(0, [0.0, 0.8, 0.6]), (1, [0.2, 0.4, 1.0])])
     md = page([fam], root=tmp_path)
-    assert "| fake | PPO | 0, 1 | nowhere | 0.0 M | 30 [30, 30] | 90 [80, 100] | 45 [40, 50] | 15 [10, 20] |" in md
+    row = "| fake | PPO | 0, 1 | nowhere | ideal | 0.0 M | 30 [30, 30] | 90 [80, 100] | 45 [40, 50] | 15 [10, 20] |"
+    assert row in md
     assert plot_curves([fam], tmp_path / "c.png", root=tmp_path).stat().st_size > 0
 
 

@@ -119,7 +119,9 @@ def summary(learner: Learner, root: Path = ROOT) -> dict[str, Any]:
         succ.append(float(curve["success"][k]))
         fine.append(float(curve["success_fine"][k]))
         d0.append(float(curve["d0_exit_rate"][k]))
-    return {"name": learner.name, "algo": algo, "seeds": seeds, "world": learner.world,
+    conds = meta.get("eval_conditions") or []
+    validated = f"{len(conds)} train conditions, pooled" if len(conds) > 1 else (conds[0] if conds else "ideal")
+    return {"name": learner.name, "algo": algo, "seeds": seeds, "world": learner.world, "validated": validated,
             "agent_steps": budget, "wall_s": wall, "success": succ, "success_fine": fine, "d0_exit": d0}
 
 
@@ -134,13 +136,18 @@ def page(learners: Sequence[Learner], figure: str = "learning_curves.png", root:
            "Every learned family of the leaderboard, each trained with several seeds on the train split only "
            "(the \"train\" streams of train-task worlds). The learning curves are the training-time evaluations "
            "on validation starts of the train tasks (starts in D0, 40 s episodes); checkpoints are chosen there. "
-           "Figures: mean over seeds [lowest, highest seed]. The test-split figures are in the leaderboard.\n",
-           "| family | algorithm | seeds | trains on | agent-steps per seed | wall time per seed (s, 1 core) "
-           "| validation success, tol 0.05 (%) | tol 0.01 (%) | episodes leaving D0 (%) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "Figures: mean over seeds [lowest, highest seed]. A family validated on a mixture pools its "
+           "conditions' episodes, so its curve is not comparable with one validated on the ideal task alone: "
+           "compare families on the leaderboard, where every entry plays every task. The test-split figures "
+           "are in the leaderboard.\n",
+           "| family | algorithm | seeds | trains on | validated on | agent-steps per seed "
+           "| wall time per seed (s, 1 core) | validation success, tol 0.05 (%) | tol 0.01 (%) "
+           "| episodes leaving D0 (%) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for ln in learners:
         s = summary(ln, root)
         out.append(f"| {s['name']} | {s['algo']} | {', '.join(str(x) for x in s['seeds'])} | {s['world']} "
+                   f"| {s['validated']} "
                    f"| {np.mean(s['agent_steps']) / 1e6:.1f} M | {_range(s['wall_s'], 1.0)} | {_range(s['success'])} "
                    f"| {_range(s['success_fine'])} | {_range(s['d0_exit'])} |")
     out += ["", f"![learning curves]({figure})", "",
