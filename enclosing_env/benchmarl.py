@@ -58,13 +58,15 @@ from .torchrl import GROUP, EnclosingTorchRLEnv
 RL_TASK: dict[str, Any] = {"dt": 0.1, "max_time": 40.0, "obs_mode": "rl", "action_mode": "normalized",
                            "action_scale": (3.0, 5.0), "init": "mixed", "reward_weights": RewardWeights.rl()}
 #: Task-config keys that are not ``EnclosingConfig`` fields.
-TASK_OPTIONS = ("split", "info", "reward_scale")
+TASK_OPTIONS = ("split", "info", "reward_scale", "critic_state")
 
 
 class EnclosingClass(TaskClass):
     """BenchMARL's view of ``EnclosingTorchRLEnv``; ``config`` holds ``EnclosingConfig`` fields
-    (and optionally ``split``, ``info``, and ``reward_scale``: rewards multiplied by it for the
-    learner, through TorchRL's ``RewardScaling``; the logged returns are the scaled ones)."""
+    (and optionally ``split``, ``info``, ``reward_scale``: rewards multiplied by it for the
+    learner, through TorchRL's ``RewardScaling``, the logged returns being the scaled ones; and
+    ``critic_state``: False hides the global ``"state"`` from BenchMARL, so that MAPPO's
+    centralised critic reads every robot's local observation instead)."""
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
@@ -73,6 +75,7 @@ class EnclosingClass(TaskClass):
         config = copy.deepcopy(self.config)
         split = config.pop("split", "train")
         config.pop("reward_scale", None)
+        config.pop("critic_state", None)
         return lambda: EnclosingTorchRLEnv(batch_size=num_envs, seed=seed, device=device, split=split, **config)
 
     def supports_continuous_actions(self) -> bool:
@@ -110,6 +113,8 @@ class EnclosingClass(TaskClass):
         return Composite({GROUP: Composite({"info": spec[GROUP, "info"].clone()}, shape=spec[GROUP].shape)})
 
     def state_spec(self, env: EnvBase) -> Composite | None:
+        if not self.config.get("critic_state", True):
+            return None
         return Composite({"state": env.full_observation_spec_unbatched["state"].clone()})
 
     def action_mask_spec(self, env: EnvBase) -> Composite | None:
@@ -207,6 +212,10 @@ def experiment(algorithm: str = "mappo", task_config: dict[str, Any] | None = No
     off = check_options(algorithm, optimizer_steps=optimizer_steps, train_batch_size=train_batch_size,
                         memory_size=memory_size, init_random_frames=init_random_frames)
     on_policy = algorithm in ON_POLICY
+    critic_state = (task_config or {}).get("critic_state", True)
+    if not isinstance(critic_state, bool):
+        raise ValueError(f"critic_state={critic_state!r} is invalid: must be True (MAPPO's critic reads the global "
+                         "state) or False (it reads every robot's observation)")
     task = EnclosingTask.ENCLOSING.get_task(task_config or {})
     probe = EnclosingTorchRLEnv(batch_size=1, info=False, **{k: v for k, v in (task_config or {}).items()
                                                            if k not in TASK_OPTIONS})

@@ -189,6 +189,19 @@ def test_benchmarl_short_run(algorithm, tmp_path):
         assert summary["episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
 
 
+def test_mappos_critic_reads_the_global_state_or_every_robots_observation():
+    pytest.importorskip("benchmarl")
+    from enclosing_env.benchmarl import RL_TASK, experiment
+
+    keys = {}
+    for cs in (True, False):
+        exp = experiment("mappo", {**RL_TASK, "critic_state": cs}, frames=12800, n_envs=2, seed=0)
+        keys[cs] = list(exp.losses["robots"].critic_network.in_keys)
+    assert keys == {True: ["state"], False: [("robots", "observation")]}
+    with pytest.raises(ValueError, match="critic_state='no'"):
+        experiment("mappo", {**RL_TASK, "critic_state": "no"}, frames=12800, n_envs=2, seed=0)
+
+
 def test_benchmarl_one_command(tmp_path):
     pytest.importorskip("benchmarl")
     from enclosing_env.benchmarl import main
