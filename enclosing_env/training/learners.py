@@ -12,7 +12,6 @@ against agent-steps: the mean over seeds and the range the seeds span.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -87,10 +86,6 @@ def seed_band(curves: Sequence[dict[str, np.ndarray]], key: str = "success",
     return grid, ys.mean(axis=0), ys.min(axis=0), ys.max(axis=0)
 
 
-def _meta(path: Path) -> dict[str, Any]:
-    return json.loads((path / "config.json").read_text())
-
-
 def _selected_row(meta: dict[str, Any], curve: dict[str, np.ndarray]) -> int:
     """The learning-curve row of the committed checkpoint: ``meta["selected"]["timesteps"]`` if the
     run records it, else the row the training-time selection kept (``task.best_key``, the first
@@ -109,8 +104,10 @@ def summary(learner: Learner, root: Path = ROOT) -> dict[str, Any]:
     """The family's budget, wall time and selected validation figures, per seed and pooled."""
     seeds, budget, wall, succ, fine, d0 = [], [], [], [], [], []
     algo = None
+    from .sb3 import check_model_dir
+
     for seed, path in learner.runs(root):
-        meta, curve = _meta(path), read_curve(path / "learning_curve.csv")
+        meta, curve = check_model_dir(path), read_curve(path / "learning_curve.csv")
         k = _selected_row(meta, curve)
         seeds.append(seed)
         algo = algo or meta.get("algo")
